@@ -1,0 +1,117 @@
+"""The ``bench-critic`` command line: ``validate`` and ``collect`` (the runner's stages come later)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+from bench_critic.scenario import PROFILES, ScenarioError, load_scenario
+
+DEFAULT_CACHE = Path(os.environ.get("BENCH_CRITIC_CACHE", ".cache/bench-critic"))
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    for path in args.scenarios:
+        profiles = PROFILES if args.profile is None else (args.profile,)
+        for profile in profiles:
+            try:
+                sc = load_scenario(path, profile)
+            except ScenarioError as err:
+                if args.profile is None and "is not defined in this scenario" in str(err):
+                    continue
+                raise
+            print(f"{path} [{profile}]: ok  (name {sc.name}, seed {sc.seed}, {sc.data.episodes} episodes, "
+                  f"hash {sc.digest()})")
+    return 0
+
+
+class _Progress:
+    """A tqdm bar over episodes with transitions/s in its postfix."""
+
+    def __init__(self, enabled: bool):
+        self.bar = None
+        self.enabled = enabled
+        self.start = time.perf_counter()
+        self.first: int | None = None
+
+    def __call__(self, done: int, total: int, transitions: int) -> None:
+        if not self.enabled:
+            return
+        from tqdm import tqdm
+
+        if self.bar is None:
+            self.bar = tqdm(total=total, initial=done, unit="ep", desc="collect", dynamic_ncols=True)
+            self.first = transitions
+            return
+        self.bar.update(done - self.bar.n)
+        rate = (transitions - (self.first or 0)) / max(1e-9, time.perf_counter() - self.start)
+        self.bar.set_postfix(transitions=transitions, per_s=f"{rate:.0f}")
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _cmd_collect(args: argparse.Namespace) -> int:
+    from bench_critic.reports.collection import write_collection_report
+    from bench_critic.data.store import Collector
+    from bench_critic.executors import make_executor
+
+    sc = load_scenario(args.scenario, args.profile)
+    executor_kind = args.executor or sc.execution.executor
+    workers = args.workers or sc.execution.workers
+    out = Path(args.out) if args.out else Path("runs") / "collect" / f"{sc.name}-{sc.profile}"
+    progress = _Progress(not args.no_progress)
+    executor = make_executor(executor_kind, workers)
+    try:
+        collector = Collector(sc, args.cache_dir, executor, progress)
+        dataset = collector.collect()
+    finally:
+        progress.close()
+        executor.close()
+    command = " ".join(["bench-critic", *sys.argv[1:]]) if args.command_line is None else args.command_line
+    summary = write_collection_report(dataset, collector.arcs(), collector.stats, out, command,
+                                      executor=f"{executor_kind} x{workers}")
+    print(summary)
+    print(f"dataset: {collector.dataset_paths()[0]}")
+    print(f"report:  {out}/summary.md, {out}/workspace.png")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="bench-critic", description=__doc__)
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    p = sub.add_parser("validate", help="check scenario files against the schema")
+    p.add_argument("scenarios", nargs="+", metavar="SCENARIO")
+    p.add_argument("--profile", choices=PROFILES, default=None, help="check one profile (default: every defined one)")
+    p.set_defaults(func=_cmd_validate)
+    p = sub.add_parser("collect", help="collect (or load from the cache) the scenario's random-action data")
+    p.add_argument("scenario", metavar="SCENARIO")
+    p.add_argument("--profile", choices=PROFILES, default="default")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: the scenario's)")
+    p.add_argument("--executor", choices=("local", "ray"), default=None)
+    p.add_argument("--cache-dir", type=Path, default=DEFAULT_CACHE)
+    p.add_argument("--out", default=None, help="report directory (default runs/collect/<name>-<profile>)")
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--command-line", default=None, help=argparse.SUPPRESS)
+    p.set_defaults(func=_cmd_collect)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if getattr(args, "workers", None) is not None and args.workers < 1:
+        print(f"bench-critic: error: --workers must be at least 1, got {args.workers}", file=sys.stderr)
+        return 2
+    try:
+        return args.func(args)
+    except ScenarioError as err:
+        print(f"bench-critic: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

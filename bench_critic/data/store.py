@@ -1,0 +1,229 @@
+"""Collected datasets: a content-addressed, resumable cache of episode files, and episode splits.
+
+Layout under the cache root::
+
+    episodes/<key>/ep_000000.parquet ...   one file per finished episode (written atomically)
+    episodes/<key>/arcs.parquet            quasi-static arcs of the same hand
+    episodes/<key>/dataset-<N>.parquet     episodes 0..N-1 in one table
+    episodes/<key>/dataset-<N>.json        its metadata, written last: its presence marks completion
+
+``key`` hashes exactly what determines an episode's content (hand config, collection settings, seed),
+not the number of episodes: a larger profile reuses a smaller one's episodes and adds the rest.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from bench_critic.data.episodes import COLUMNS, EpisodeTask, quasi_static_arcs, run_episode
+from bench_critic.executors import Executor, SerialExecutor
+from bench_critic.hand.hand import STATE_NAMES
+from bench_critic.hashing import config_hash
+from bench_critic.scenario import Scenario
+from bench_critic.seeding import generator
+from bench_critic.tracking.atomic import atomic_write, atomic_write_json, sha256_file
+from bench_critic.tracking.provenance import provenance
+
+FORMAT_VERSION = 1
+
+
+def data_key(scenario: Scenario) -> str:
+    """Cache key of the scenario's episodes."""
+    return config_hash({"format": FORMAT_VERSION, "seed": scenario.seed,
+                        "hand": scenario.hand.model_dump(mode="json"),
+                        "collection": scenario.data.collection_key()})
+
+
+@dataclass
+class Dataset:
+    """A table of transitions (columns ``COLUMNS``) and its metadata."""
+
+    table: pd.DataFrame
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def episode_ids(self) -> np.ndarray:
+        return np.unique(self.table["episode"].to_numpy())
+
+    def subset(self, episodes) -> "Dataset":
+        """The transitions of the given episodes only."""
+        mask = self.table["episode"].isin(np.asarray(episodes))
+        return Dataset(self.table[mask].reset_index(drop=True), dict(self.meta))
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(states (N, 4), actions (N, 2), next states (N, 4)) as float arrays."""
+        t = self.table
+        return (t[list(STATE_NAMES)].to_numpy(float), t[["u_left", "u_right"]].to_numpy(float),
+                t[[f"next_{n}" for n in STATE_NAMES]].to_numpy(float))
+
+
+def split_episodes(episode_ids, model_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Split episodes into (H_model, H_critic) by a seeded permutation; both sorted, disjoint."""
+    ids = np.asarray(sorted(episode_ids))
+    if len(ids) < 2:
+        raise ValueError(f"need at least 2 episodes to split, got {len(ids)}")
+    perm = generator(seed, "split").permutation(ids)
+    n_model = min(len(ids) - 1, max(1, int(round(model_fraction * len(ids)))))
+    return np.sort(perm[:n_model]), np.sort(perm[n_model:])
+
+
+def take_fraction(episode_ids, fraction: float, seed: int, name: str) -> np.ndarray:
+    """The first ``fraction`` of a seeded permutation of ``episode_ids`` (at least one).
+
+    The permutation depends on ``seed`` and ``name`` only, so increasing fractions give nested subsets.
+    """
+    if not 0 < fraction <= 1:
+        raise ValueError(f"fraction must lie in (0, 1], got {fraction}")
+    ids = np.asarray(sorted(episode_ids))
+    perm = generator(seed, f"fraction:{name}").permutation(ids)
+    return np.sort(perm[: max(1, int(np.ceil(fraction * len(ids))))])
+
+
+def _write_table(path: Path, table: pd.DataFrame, metadata: dict[str, str]) -> None:
+    arrow = pa.Table.from_pandas(table, preserve_index=False)
+    arrow = arrow.replace_schema_metadata({**(arrow.schema.metadata or {}),
+                                           **{k.encode(): v.encode() for k, v in metadata.items()}})
+    atomic_write(path, lambda p: pq.write_table(arrow, p))
+
+
+def _read_episode(path: Path, index: int) -> pd.DataFrame | None:
+    """The episode file's table, or None if it is missing, unreadable or not episode ``index``."""
+    if not path.is_file():
+        return None
+    try:
+        arrow = pq.read_table(path)
+        meta = arrow.schema.metadata or {}
+        if meta.get(b"bench_critic.episode") != str(index).encode() or list(arrow.column_names) != list(COLUMNS):
+            return None
+        table = arrow.to_pandas()
+        if int(meta.get(b"bench_critic.rows", b"-1")) != len(table):
+            return None
+        return table
+    except (OSError, pa.ArrowException, ValueError):
+        return None
+
+
+class Collector:
+    """Collects, caches and loads the scenario's dataset.
+
+    Args:
+        scenario: the resolved scenario.
+        cache_root: the artifact cache directory.
+        executor: where episodes run (serial by default).
+        progress: a callback ``progress(done, total, transitions)`` called as episodes finish.
+    """
+
+    def __init__(self, scenario: Scenario, cache_root: str | Path, executor: Executor | None = None,
+                 progress: Callable[[int, int, int], None] | None = None):
+        self.scenario = scenario
+        self.key = data_key(scenario)
+        self.dir = Path(cache_root) / "episodes" / self.key
+        self.executor = executor or SerialExecutor()
+        self.progress = progress
+        self.stats: dict[str, float] = {}
+
+    @property
+    def n_episodes(self) -> int:
+        return self.scenario.data.episodes
+
+    def episode_path(self, index: int) -> Path:
+        return self.dir / f"ep_{index:06d}.parquet"
+
+    def dataset_paths(self) -> tuple[Path, Path]:
+        return self.dir / f"dataset-{self.n_episodes}.parquet", self.dir / f"dataset-{self.n_episodes}.json"
+
+    def load_complete(self) -> Dataset | None:
+        """The consolidated dataset if it exists and its checksum matches, else None."""
+        table_path, meta_path = self.dataset_paths()
+        if not (table_path.is_file() and meta_path.is_file()):
+            return None
+        try:
+            meta = json.loads(meta_path.read_text())
+            if meta.get("sha256") != sha256_file(table_path):
+                return None
+            return Dataset(pq.read_table(table_path).to_pandas(), meta)
+        except (OSError, ValueError, pa.ArrowException):
+            return None
+
+    def collect(self) -> Dataset:
+        """Load the dataset, running (only) the episodes that are missing or corrupt."""
+        done = self.load_complete()
+        if done is not None:
+            self.stats = {"episodes_run": 0, "transitions_run": 0, "seconds": 0.0}
+            return done
+        self.dir.mkdir(parents=True, exist_ok=True)
+        tables: dict[int, pd.DataFrame] = {}
+        missing = []
+        for i in range(self.n_episodes):
+            t = _read_episode(self.episode_path(i), i)
+            if t is None:
+                missing.append(i)
+            else:
+                tables[i] = t
+        transitions = sum(len(t) for t in tables.values())
+        if self.progress:
+            self.progress(len(tables), self.n_episodes, transitions)
+        start = time.perf_counter()
+        tasks = [EpisodeTask(self.scenario.hand, self.scenario.data, self.scenario.seed, i) for i in missing]
+        run = 0
+        for task, table in zip(tasks, self.executor.map(run_episode, tasks)):
+            _write_table(self.episode_path(task.index), table,
+                         {"bench_critic.episode": str(task.index), "bench_critic.rows": str(len(table))})
+            tables[task.index] = table
+            transitions += len(table)
+            run += len(table)
+            if self.progress:
+                self.progress(len(tables), self.n_episodes, transitions)
+        seconds = time.perf_counter() - start
+        self.stats = {"episodes_run": len(missing), "transitions_run": run, "seconds": seconds}
+        self._arcs()
+        return self._consolidate(tables)
+
+    def _arcs(self) -> pd.DataFrame:
+        path = self.dir / "arcs.parquet"
+        if path.is_file():
+            try:
+                return pq.read_table(path).to_pandas()
+            except (OSError, pa.ArrowException):
+                pass
+        arcs = quasi_static_arcs(self.scenario.hand, self.scenario.seed)
+        _write_table(path, arcs, {})
+        return arcs
+
+    def arcs(self) -> pd.DataFrame:
+        """The quasi-static arcs of this scenario's hand (computed once, then cached)."""
+        return self._arcs()
+
+    def _consolidate(self, tables: dict[int, pd.DataFrame]) -> Dataset:
+        table = pd.concat([tables[i] for i in range(self.n_episodes)], ignore_index=True)
+        table_path, meta_path = self.dataset_paths()
+        _write_table(table_path, table, {})
+        per_episode = table.groupby("episode", observed=True).size()
+        last = table.groupby("episode", observed=True)["failure"].last()
+        meta = {
+            "key": self.key,
+            "format": FORMAT_VERSION,
+            "scenario": self.scenario.name,
+            "seed": self.scenario.seed,
+            "episodes": self.n_episodes,
+            "transitions": int(len(table)),
+            "episode_length": {"median": float(per_episode.median()), "min": int(per_episode.min()),
+                               "max": int(per_episode.max())},
+            "episode_end": {str(k): int(v) for k, v in last.astype(str).value_counts().items()},
+            "hand": self.scenario.hand.model_dump(mode="json"),
+            "data": self.scenario.data.model_dump(mode="json"),
+            "sha256": sha256_file(table_path),
+            "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "provenance": provenance(),
+        }
+        atomic_write_json(meta_path, meta)  # last: marks the dataset complete
+        return Dataset(table, meta)

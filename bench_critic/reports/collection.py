@@ -1,0 +1,71 @@
+"""The collection report: a markdown summary of a dataset, its JSON twin, and the workspace picture."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from bench_critic.data.store import Dataset
+from bench_critic.reports.workspace import plot_workspace
+from bench_critic.tracking.atomic import atomic_write_json, atomic_write_text
+
+
+def collection_summary(dataset: Dataset, stats: dict) -> dict:
+    """Numbers that describe a dataset: sizes, episode lengths, how episodes end, visited ranges."""
+    t = dataset.table
+    lengths = t.groupby("episode", observed=True).size()
+    ends = t.groupby("episode", observed=True)["failure"].last().astype(str).value_counts()
+    step = np.hypot(t["next_x_mm"] - t["x_mm"], t["next_y_mm"] - t["y_mm"])
+    pct = lambda col: [round(float(v), 1) for v in np.percentile(t[col], [1, 50, 99])]  # noqa: E731
+    out = {
+        "episodes": int(t["episode"].nunique()),
+        "transitions": int(len(t)),
+        "episode_length": {"median": float(lengths.median()), "mean": round(float(lengths.mean()), 1),
+                           "min": int(lengths.min()), "max": int(lengths.max())},
+        "episode_end": {k: int(v) for k, v in ends.items()},
+        "x_mm_p1_p50_p99": pct("x_mm"),
+        "y_mm_p1_p50_p99": pct("y_mm"),
+        "load_n_p1_p50_p99": pct("load_left_n"),
+        "step_motion_mm_median": round(float(np.median(step)), 3),
+        "failure_labelled_fraction": round(float(t["fail_label"].mean()), 4),
+    }
+    if stats.get("transitions_run"):
+        out["collection_transitions_per_s"] = round(stats["transitions_run"] / max(stats["seconds"], 1e-9), 1)
+        out["collection_seconds"] = round(stats["seconds"], 1)
+    return out
+
+
+def write_collection_report(dataset: Dataset, arcs: pd.DataFrame, stats: dict, out: str | Path,
+                            command: str, executor: str = "") -> str:
+    """Write summary.md, summary.json and workspace.png into ``out``; return the markdown."""
+    out = Path(out)
+    summary = collection_summary(dataset, stats)
+    meta = dataset.meta
+    git = meta.get("provenance", {}).get("git", {})
+    plot_workspace(dataset.table, arcs, out / "workspace.png",
+                   title=f"{meta.get('scenario', '')}: workspace of the simulated compliant hand")
+    lines = [
+        f"# Collection: {meta.get('scenario', '')}",
+        "",
+        f"Made by `{command}` (dataset key `{meta.get('key')}`, seed {meta.get('seed')}, "
+        f"commit `{git.get('commit')}`{' (dirty)' if git.get('dirty') else ''}, executor {executor}).",
+        "",
+        "| quantity | value |",
+        "| --- | --- |",
+    ]
+    for k, v in summary.items():
+        lines.append(f"| {k} | {v} |")
+    lines += [
+        "",
+        "The collection rate is that of this invocation only (absent when every episode came from the cache).",
+        "Episodes end at the first failure or at the step cap ('none').",
+        "",
+        "![workspace](workspace.png)",
+        "",
+    ]
+    md = "\n".join(lines)
+    atomic_write_text(out / "summary.md", md)
+    atomic_write_json(out / "summary.json", {"command": command, "key": meta.get("key"), **summary})
+    return md

@@ -1,0 +1,155 @@
+"""Scenario files: the strict YAML schema, shared parts (``extends``), profiles, validation and hashing.
+
+A scenario is one YAML mapping. ``extends: [parts/hand.yaml]`` merges shared parts underneath it (paths
+relative to the file); ``profiles: {quick: {...}, default: {...}, paper: {...}}`` holds overrides that
+scale it. Loading merges the parts, then the chosen profile's overrides, and validates the result
+against the schema: unknown keys, wrong types and out-of-range values are errors naming the file, the
+field path and what was expected.
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import yaml
+from pydantic import Field, ValidationError
+
+from bench_critic.data.config import DataConfig
+from bench_critic.hand.config import HandConfig
+from bench_critic.hand.params import Strict
+from bench_critic.hashing import config_hash
+
+PROFILES = ("quick", "default", "paper")
+
+
+class ScenarioError(ValueError):
+    """A scenario file is unreadable or invalid. ``str(err)`` is the complete message for the user."""
+
+
+class ExecutionConfig(Strict):
+    """Where the work runs; it never changes results, so it is not part of any cache key."""
+
+    executor: Literal["local", "ray"] = "local"
+    workers: Annotated[int, Field(gt=0)] = 1
+
+
+class Scenario(Strict):
+    """A resolved scenario (parts merged, profile applied)."""
+
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]+$")]
+    description: str = ""
+    seed: Annotated[int, Field(ge=0)] = 0
+    hand: HandConfig = HandConfig()
+    data: DataConfig = DataConfig()
+    execution: ExecutionConfig = ExecutionConfig()
+    profile: Literal["quick", "default", "paper"] = "default"
+
+    def digest(self) -> str:
+        """Hash of everything that determines results (execution settings excluded)."""
+        return config_hash(self.model_dump(mode="json", exclude={"execution", "description"}))
+
+
+def deep_merge(base: dict, override: dict) -> dict:
+    """``override`` merged into a copy of ``base``: mappings merge key by key, anything else replaces."""
+    out = copy.deepcopy(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = deep_merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def _read_yaml(path: Path) -> dict:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as err:
+        raise ScenarioError(f"{path}: cannot read the scenario file ({err.strerror or err})") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(err, "problem", None) or str(err)
+        raise ScenarioError(f"{path}: not valid YAML{where}: {problem}") from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{path}: expected a YAML mapping of sections at the top level, got {type(data).__name__}")
+    return data
+
+
+def _resolve_parts(path: Path, seen: tuple[Path, ...] = ()) -> dict:
+    path = path.resolve()
+    if path in seen:
+        chain = " -> ".join(str(p) for p in (*seen, path))
+        raise ScenarioError(f"{path}: extends: circular reference ({chain})")
+    data = _read_yaml(path)
+    parts = data.pop("extends", [])
+    if isinstance(parts, str):
+        parts = [parts]
+    if not isinstance(parts, list) or not all(isinstance(p, str) for p in parts):
+        raise ScenarioError(f"{path}: extends: expected a file path or a list of file paths")
+    merged: dict = {}
+    for part in parts:
+        part_path = path.parent / part
+        if not part_path.is_file():
+            raise ScenarioError(f"{path}: extends: no such file {part!r} (looked for {part_path})")
+        merged = deep_merge(merged, _resolve_parts(part_path, (*seen, path)))
+    return deep_merge(merged, data)
+
+
+def _format_errors(path: Path, profile: str, err: ValidationError) -> str:
+    lines = [f"{path}: invalid scenario (profile {profile}):"]
+    for e in err.errors():
+        loc = ".".join(str(x) for x in e["loc"]) or "(top level)"
+        msg = e["msg"]
+        if e["type"] == "extra_forbidden":
+            msg = "unknown field (check its spelling against the schema)"
+        elif "input" in e and e["type"] not in ("missing",):
+            msg = f"{msg} (got {e['input']!r})"
+        lines.append(f"  {loc}: {msg}")
+    return "\n".join(lines)
+
+
+def resolve_dict(path: str | Path, profile: str = "default") -> dict:
+    """The scenario as a plain dict: parts merged, the profile's overrides applied (not yet validated)."""
+    path = Path(path)
+    if profile not in PROFILES:
+        raise ScenarioError(f"{path}: unknown profile {profile!r}; expected one of {', '.join(PROFILES)}")
+    data = _resolve_parts(path)
+    profiles = data.pop("profiles", {}) or {}
+    if not isinstance(profiles, dict):
+        raise ScenarioError(f"{path}: profiles: expected a mapping of profile name to overrides")
+    unknown = sorted(set(profiles) - set(PROFILES))
+    if unknown:
+        raise ScenarioError(f"{path}: profiles: unknown profile {unknown[0]!r}; expected one of {', '.join(PROFILES)}")
+    if profile != "default" and profile not in profiles:
+        defined = ", ".join(["default", *sorted(profiles)])
+        raise ScenarioError(f"{path}: profile {profile!r} is not defined in this scenario (defined: {defined})")
+    overrides = profiles.get(profile) or {}
+    if not isinstance(overrides, dict):
+        raise ScenarioError(f"{path}: profiles.{profile}: expected a mapping of overrides")
+    if "profile" in data:
+        raise ScenarioError(f"{path}: profile: set by the loader, not in the file; use profiles.<name> for overrides")
+    data = deep_merge(data, overrides)
+    data["profile"] = profile
+    return data
+
+
+def load_scenario(path: str | Path, profile: str = "default", overrides: dict[str, Any] | None = None) -> Scenario:
+    """Load, merge, apply ``profile`` (and optional extra ``overrides``) and validate a scenario file.
+
+    Raises:
+        ScenarioError: with one message naming the file, each bad field's path and what was expected.
+    """
+    path = Path(path)
+    data = resolve_dict(path, profile)
+    if overrides:
+        data = deep_merge(data, overrides)
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as err:
+        raise ScenarioError(_format_errors(path, profile, err)) from None

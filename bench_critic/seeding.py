@@ -1,0 +1,25 @@
+"""Named random streams: every random choice of a run flows from the scenario's one root seed.
+
+``stream(seed, "data", 12)`` is the SeedSequence of episode 12 of the data stream; names are mapped to
+spawn keys by a stable hash, so adding a stream never shifts the others.
+"""
+
+from __future__ import annotations
+
+import zlib
+
+import numpy as np
+
+
+def _name_key(name: str) -> int:
+    return zlib.crc32(name.encode("utf-8"))
+
+
+def stream(seed: int, name: str, *index: int) -> np.random.SeedSequence:
+    """The SeedSequence of stream ``name`` (optionally its child ``index``) under root ``seed``."""
+    return np.random.SeedSequence(entropy=seed, spawn_key=(_name_key(name), *index))
+
+
+def generator(seed: int, name: str, *index: int) -> np.random.Generator:
+    """A ``numpy.random.Generator`` on ``stream(seed, name, *index)``."""
+    return np.random.default_rng(stream(seed, name, *index))

@@ -1,0 +1,155 @@
+import numpy as np
+import pytest
+
+from bench_critic.data.policy import PolicyConfig, random_actions
+from bench_critic.hand.config import HandConfig, VariationConfig
+from bench_critic.hand.hand import CompliantHand, Failure
+
+
+@pytest.fixture(scope="module")
+def hand():
+    with CompliantHand(HandConfig(), seed=0) as h:
+        yield h
+
+
+def roll(hand, action, n, seed=1):
+    hand.reset(seed)
+    return hand.rollout(np.tile(action, (n, 1)))
+
+
+def test_grasp_forms_a_stable_hold(hand):
+    s = hand.reset(1)
+    assert s.shape == (4,)
+    assert -90 < s[1] < -70 and abs(s[0]) < 1.0  # held between the fingertips, centred
+    assert 3.0 < s[2] < 7.0 and abs(s[2] - s[3]) < 0.5  # symmetric tendon loads near the grasp load
+
+
+def test_zero_action_holds_the_grasp_still(hand):
+    traj = roll(hand, (0.0, 0.0), 100)
+    assert traj.failure is Failure.NONE and len(traj.actions) == 100
+    drift = np.abs(traj.states - traj.states[0]).max(axis=0)
+    assert drift[0] < 0.05 and drift[1] < 0.05  # mm
+    assert drift[2] < 0.05 and drift[3] < 0.05  # N
+
+
+def test_one_in_one_out_rolls_the_object_along_a_curved_arc(hand):
+    right = roll(hand, (1.0, -1.0), 300).states
+    left = roll(hand, (-1.0, 1.0), 300).states
+    width = right[:, 0].max() - left[:, 0].min()
+    assert width > 30.0  # tens of mm wide
+    assert right[:, 0].max() > 12 and left[:, 0].min() < -12  # both ways, about symmetric
+    assert abs(right[:, 0].max() + left[:, 0].min()) < 3.0
+    # curved, not straight: the ends of the arc sit well above its bottom
+    bottom = min(right[:, 1].min(), left[:, 1].min())
+    assert right[-1, 1] - bottom > 10 and left[-1, 1] - bottom > 10
+    # the load shifts to the closing finger
+    assert right[-1, 2] > right[-1, 3] + 2 and left[-1, 3] > left[-1, 2] + 2
+
+
+def test_closing_both_moves_toward_the_palm_then_overloads(hand):
+    traj = roll(hand, (1.0, 1.0), 400)
+    assert traj.failure is Failure.OVERLOAD
+    s = traj.states
+    assert s[:, 1].max() - s[0, 1] > 5.0  # towards the palm (+y)
+    assert s[-1, 2] > 15.0 - 0.5 and s[-1, 3] > 15.0 - 0.5
+    assert np.mean(np.diff(s[:, 2] + s[:, 3]) > 0) > 0.8  # the loads build up step by step
+
+
+def test_opening_both_drops_the_object(hand):
+    traj = roll(hand, (-1.0, -1.0), 400)
+    assert traj.failure is Failure.DROP
+    assert len(traj.actions) < 100
+    assert traj.states[-1, 1] < traj.states[0, 1] - 3  # it fell
+
+
+def test_two_hands_with_the_same_seed_step_in_lockstep():
+    actions = random_actions(PolicyConfig(), 150, np.random.default_rng(3))
+    with CompliantHand(HandConfig(), seed=7) as a, CompliantHand(HandConfig(), seed=7) as b:
+        assert np.array_equal(a.reset(11), b.reset(11))
+        for u in actions:
+            sa, fa = a.step(u)
+            sb, fb = b.step(u)
+            assert np.array_equal(sa, sb) and fa is fb
+            if fa is not Failure.NONE:
+                break
+
+
+def test_reset_forgets_the_previous_episode():
+    actions = random_actions(PolicyConfig(), 80, np.random.default_rng(5))
+    with CompliantHand(HandConfig(), seed=7) as a, CompliantHand(HandConfig(), seed=7) as b:
+        a.reset(1)
+        a.rollout(actions)
+        a.reset(2)
+        b.reset(2)
+        assert np.array_equal(a.rollout(actions).states, b.rollout(actions).states)
+
+
+def test_different_variation_seeds_give_different_trajectories():
+    actions = np.tile((0.6, -0.4), (60, 1))
+    with CompliantHand(HandConfig(), seed=1) as a, CompliantHand(HandConfig(), seed=2) as b:
+        assert a.hand_params != b.hand_params
+        a.reset(5)
+        b.reset(5)
+        ta, tb = a.rollout(actions), b.rollout(actions)
+        n = min(len(ta.states), len(tb.states))
+        assert np.abs(ta.states[:n] - tb.states[:n]).max() > 0.1
+        # rollout-to-rollout: the same hand with two reset seeds differs as well
+        a.reset(6)
+        tc = a.rollout(actions)
+        n = min(len(ta.states), len(tc.states))
+        assert np.abs(ta.states[:n] - tc.states[:n]).max() > 0.01
+
+
+def test_variation_off_makes_reset_seeds_irrelevant():
+    cfg = HandConfig(variation=VariationConfig(enabled=False))
+    actions = np.tile((0.5, -0.5), (40, 1))
+    with CompliantHand(cfg, seed=1) as a, CompliantHand(cfg, seed=2) as b:
+        a.reset(1)
+        b.reset(99)
+        assert np.array_equal(a.rollout(actions).states, b.rollout(actions).states)
+
+
+def test_repeated_rollouts_spread_about_a_millimetre_after_hundreds_of_steps(hand):
+    spreads = []
+    for k in range(12):
+        actions = random_actions(PolicyConfig(), 300, np.random.default_rng(100 + k))
+        runs = []
+        for seed in range(5):
+            hand.reset(1000 + seed)
+            t = hand.rollout(actions)
+            if len(t.actions) == 300:
+                runs.append(t.states[:, :2])
+        if len(runs) >= 3:
+            end = np.stack(runs)[:, 300]
+            spreads.append(np.median(np.linalg.norm(end - end.mean(axis=0), axis=1)))
+        if len(spreads) >= 4:
+            break
+    assert len(spreads) >= 2, "too few sequences survived 300 steps to measure the spread"
+    assert 0.2 < np.median(spreads) < 5.0
+
+
+@pytest.mark.parametrize("bad, match", [
+    ((0.5,), "shape"),
+    ((0.5, 0.2, 0.1), "shape"),
+    ((np.nan, 0.0), "finite"),
+    ((np.inf, 0.0), "finite"),
+    ((1.2, 0.0), r"\[-1, 1\]"),
+    ((0.0, -1.0001), r"\[-1, 1\]"),
+])
+def test_bad_actions_are_rejected_not_clipped(hand, bad, match):
+    hand.reset(1)
+    before = hand.state
+    with pytest.raises(ValueError, match=match):
+        hand.step(bad)
+    assert np.array_equal(hand.state, before)
+
+
+def test_step_after_a_failure_or_before_reset_is_an_error():
+    with CompliantHand(HandConfig(), seed=0) as h:
+        with pytest.raises(RuntimeError, match="reset"):
+            h.step((0.0, 0.0))
+        h.reset(1)
+        traj = h.rollout(np.tile((-1.0, -1.0), (200, 1)))
+        assert traj.failure is not Failure.NONE
+        with pytest.raises(RuntimeError, match="failure"):
+            h.step((0.0, 0.0))
