@@ -5,7 +5,7 @@ description: Goal region inside a horseshoe obstacle (paper Fig. 4).
 extends: parts/hand.yaml
 seed: 1
 data:
-  episodes: 300
+  episodes: 800
   max_steps: 1000
 profiles:
   quick:

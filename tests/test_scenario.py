@@ -1,0 +1,105 @@
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from bench_critic.scenario import PROFILES, ScenarioError, load_scenario
+
+from conftest import SCENARIOS
+
+SHIPPED = sorted(p for p in SCENARIOS.glob("*.yaml"))
+
+
+def write(tmp_path: Path, text: str, name: str = "s.yaml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)
+def test_every_shipped_scenario_validates_in_every_profile(path):
+    for profile in PROFILES:
+        sc = load_scenario(path, profile)
+        assert sc.profile == profile and sc.name
+
+
+def test_profiles_scale_the_data_and_change_the_hash():
+    quick = load_scenario(SCENARIOS / "horseshoe.yaml", "quick")
+    default = load_scenario(SCENARIOS / "horseshoe.yaml", "default")
+    paper = load_scenario(SCENARIOS / "horseshoe.yaml", "paper")
+    assert quick.data.episodes < default.data.episodes < paper.data.episodes
+    assert len({quick.digest(), default.digest(), paper.digest()}) == 3
+    assert default.hand.grasp.grasp_load_n == 6.0  # from the shared part
+
+
+def test_hash_ignores_execution_settings(tmp_path):
+    a = load_scenario(write(tmp_path, "name: a\nexecution: {workers: 1}\n", "a.yaml"))
+    b = load_scenario(write(tmp_path, "name: a\nexecution: {workers: 2, executor: ray}\n", "b.yaml"))
+    assert a.digest() == b.digest()
+
+
+@pytest.mark.parametrize("text, field, expected", [
+    ("name: x\nhand:\n  variaton: {enabled: true}\n", "hand.variaton", "unknown field"),
+    ("name: x\ndata:\n  episodes: forty\n", "data.episodes", "valid integer"),
+    ("name: x\ndata:\n  episodes: -3\n", "data.episodes", "greater than 0"),
+    ("name: x\nhand:\n  failure: {overload_n: 0}\n", "hand.failure.overload_n", "greater than 0"),
+    ("name: x\ndata:\n  policy: {hold_steps: [30, 5]}\n", "data.policy", "low <= high"),
+    ("description: no name\n", "name", "Field required"),
+    ("name: x\nexecution: {executor: slurm}\n", "execution.executor", "'local' or 'ray'"),
+])
+def test_bad_fields_name_the_file_the_field_and_the_expectation(tmp_path, text, field, expected):
+    path = write(tmp_path, text)
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(path)
+    msg = str(err.value)
+    assert str(path) in msg and f"{field}:" in msg and expected in msg
+
+
+def test_errors_inside_a_profile_are_reported_with_the_profile(tmp_path):
+    path = write(tmp_path, "name: x\nprofiles:\n  quick:\n    data: {max_steps: 0}\n")
+    load_scenario(path)  # the default profile is fine
+    with pytest.raises(ScenarioError, match=r"profile quick.*\n  data.max_steps: .*greater than 0"):
+        load_scenario(path, "quick")
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("name: x\n  bad: [indent\n", "not valid YAML at line"),
+    ("- a\n- b\n", "expected a YAML mapping"),
+    ("name: x\nprofiles: {fast: {}}\n", "unknown profile 'fast'"),
+    ("name: x\nextends: nowhere.yaml\n", "no such file 'nowhere.yaml'"),
+    ("name: x\nprofile: quick\n", "set by the loader"),
+])
+def test_malformed_files_get_one_clear_message(tmp_path, text, expected):
+    with pytest.raises(ScenarioError, match=expected):
+        load_scenario(write(tmp_path, text))
+
+
+def test_undefined_profile_is_refused(tmp_path):
+    with pytest.raises(ScenarioError, match="'paper' is not defined"):
+        load_scenario(write(tmp_path, "name: x\n"), "paper")
+
+
+def test_extends_merges_parts_under_the_file(tmp_path):
+    write(tmp_path, "hand:\n  grasp: {grasp_load_n: 5.0, close_rate_rad_per_s: 2.0}\nseed: 4\n", "part.yaml")
+    sc = load_scenario(write(tmp_path, "name: x\nextends: part.yaml\nhand:\n  grasp: {grasp_load_n: 7.0}\n"))
+    assert sc.hand.grasp.grasp_load_n == 7.0 and sc.hand.grasp.close_rate_rad_per_s == 2.0 and sc.seed == 4
+
+
+def test_circular_extends_is_refused(tmp_path):
+    write(tmp_path, "extends: b.yaml\n", "a.yaml")
+    write(tmp_path, "extends: a.yaml\n", "b.yaml")
+    with pytest.raises(ScenarioError, match="circular"):
+        load_scenario(tmp_path / "a.yaml")
+
+
+def test_cli_validate_prints_the_message_without_a_traceback(tmp_path):
+    path = write(tmp_path, "name: x\ndata: {episodes: -1, polcy: {}}\n")
+    res = subprocess.run([sys.executable, "-m", "bench_critic.cli", "validate", str(path)],
+                         capture_output=True, text=True)
+    assert res.returncode == 2
+    assert "Traceback" not in res.stderr
+    assert "data.episodes" in res.stderr and "data.polcy: unknown field" in res.stderr
+    ok = subprocess.run([sys.executable, "-m", "bench_critic.cli", "validate", str(SCENARIOS / "horseshoe.yaml")],
+                        capture_output=True, text=True)
+    assert ok.returncode == 0 and "[quick]: ok" in ok.stdout and "[paper]: ok" in ok.stdout
