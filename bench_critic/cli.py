@@ -56,9 +56,9 @@ class _Progress:
 
 
 def _cmd_collect(args: argparse.Namespace) -> int:
-    from bench_critic.reports.collection import write_collection_report
     from bench_critic.data.store import Collector
     from bench_critic.executors import make_executor
+    from bench_critic.reports.collection import write_collection_report
 
     sc = load_scenario(args.scenario, args.profile)
     executor_kind = args.executor or sc.execution.executor

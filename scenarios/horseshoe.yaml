@@ -13,7 +13,9 @@ profiles:
       episodes: 24
       max_steps: 300
   paper:
-    # The paper's simulated data: 1,631,225 transitions over 719 episodes (for Ray).
+    # The paper's simulated data: 1,631,225 transitions over 719 episodes (2,269 steps each on
+    # average). Our hand's random episodes end sooner (~320 steps at the default cap), so this profile
+    # matches the transition count instead: ~5,200 episodes. For Ray.
     data:
-      episodes: 719
+      episodes: 5200
       max_steps: 4000

@@ -28,7 +28,7 @@ class PolicyConfig(Strict):
     bias_min: Annotated[float, Field(ge=0, le=1)] = 0.2
 
     @model_validator(mode="after")
-    def _ordered(self) -> "PolicyConfig":
+    def _ordered(self) -> PolicyConfig:
         for name in ("hold_steps", "long_hold_steps"):
             lo, hi = getattr(self, name)
             if lo > hi:

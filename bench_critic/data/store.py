@@ -54,7 +54,7 @@ class Dataset:
     def episode_ids(self) -> np.ndarray:
         return np.unique(self.table["episode"].to_numpy())
 
-    def subset(self, episodes) -> "Dataset":
+    def subset(self, episodes) -> Dataset:
         """The transitions of the given episodes only."""
         mask = self.table["episode"].isin(np.asarray(episodes))
         return Dataset(self.table[mask].reset_index(drop=True), dict(self.meta))
@@ -175,7 +175,7 @@ class Collector:
         start = time.perf_counter()
         tasks = [EpisodeTask(self.scenario.hand, self.scenario.data, self.scenario.seed, i) for i in missing]
         run = 0
-        for task, table in zip(tasks, self.executor.map(run_episode, tasks)):
+        for task, table in zip(tasks, self.executor.map(run_episode, tasks), strict=True):
             _write_table(self.episode_path(task.index), table,
                          {"bench_critic.episode": str(task.index), "bench_critic.rows": str(len(table))})
             tables[task.index] = table

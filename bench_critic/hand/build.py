@@ -59,8 +59,8 @@ def build_scene(client, params: HandParams, control_dt: float, solver_iterations
         for link in range(-1, n):
             client.changeDynamics(body, link, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0)
     for link in (0, 1, 2, 3):
-        client.changeDynamics(hand, link, lateralFriction=params.finger_friction, jointLowerLimit=_lower_limit(params, link),
-                              jointUpperLimit=upper_limits[link % 2])
+        client.changeDynamics(hand, link, lateralFriction=params.finger_friction,
+                              jointLowerLimit=_lower_limit(params, link), jointUpperLimit=upper_limits[link % 2])
     client.changeDynamics(hand, -1, lateralFriction=params.finger_friction)
     client.changeDynamics(obj, 2, lateralFriction=params.object_friction)
     return Bodies(hand=hand, obj=obj, finger_joints=(0, 1, 2, 3), object_joints=(0, 1, 2))
@@ -106,7 +106,6 @@ def _build_hand(client, params: HandParams) -> int:
         linkJointTypes=[p.JOINT_REVOLUTE] * 4,
         # Positive angles close both fingers: the left finger turns about +z, the right about -z.
         linkJointAxis=[(0.0, 0.0, 1.0), (0.0, 0.0, 1.0), (0.0, 0.0, -1.0), (0.0, 0.0, -1.0)],
-        flags=p.URDF_USE_SELF_COLLISION * 0,
     )
 
 

@@ -45,7 +45,7 @@ class ControlConfig(Strict):
     load_average_substeps: PositiveInt = 10
 
     @model_validator(mode="after")
-    def _average_within_period(self) -> "ControlConfig":
+    def _average_within_period(self) -> ControlConfig:
         if self.load_average_substeps > self.substeps:
             raise ValueError(
                 f"load_average_substeps ({self.load_average_substeps}) must be at most substeps ({self.substeps})"
@@ -86,7 +86,7 @@ class FailureConfig(Strict):
     distal_max_rad: PositiveFloat = 1.57
 
     @model_validator(mode="after")
-    def _ordered_limits(self) -> "FailureConfig":
+    def _ordered_limits(self) -> FailureConfig:
         if self.actuator_min_rad >= self.actuator_max_rad:
             raise ValueError("actuator_min_rad must be below actuator_max_rad")
         return self

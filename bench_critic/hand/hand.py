@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import enum
+import math
 import os
 import sys
 from dataclasses import dataclass
@@ -32,7 +33,7 @@ ACTION_DIM = 2
 STATE_NAMES = ("x_mm", "y_mm", "load_left_n", "load_right_n")
 
 
-class Failure(str, enum.Enum):
+class Failure(enum.StrEnum):
     """Outcome of one transition."""
 
     NONE = "none"
@@ -111,7 +112,7 @@ class CompliantHand:
         self._failed: Failure | None = None
         self._state = np.zeros(STATE_DIM)
         self._noise_rng = np.random.default_rng(0)
-        self._no_contact_steps = np.zeros(2, dtype=int)
+        self._no_contact = [0, 0]  # control steps each finger has been out of contact
 
     # ------------------------------------------------------------------ public interface
     @property
@@ -147,7 +148,7 @@ class CompliantHand:
         self._set_gains()
         self._grasp()
         self._failed = None
-        self._no_contact_steps[:] = 0
+        self._no_contact = [0, 0]
         return self.state
 
     def step(self, action) -> tuple[np.ndarray, Failure]:
@@ -195,19 +196,24 @@ class CompliantHand:
     def joint_angles(self) -> np.ndarray:
         """Finger joint angles (left prox, left dist, right prox, right dist), rad."""
         b = self._require_bodies()
-        return np.array([js[0] for js in self._client.getJointStates(b.hand, b.finger_joints)])
+        states = p.getJointStates(b.hand, b.finger_joints, self._client._client)
+        return np.array([js[0] for js in states])
 
     def fingertips_mm(self) -> np.ndarray:
         """Positions (2, 2) of the two fingertips (the distal capsules' end centres), mm."""
         q = self.joint_angles()
         pr = self.params
+        l1, l2 = pr.proximal_length_mm, pr.distal_length_mm
         tips = []
         for side, (q1, q2) in ((-1.0, q[:2]), (1.0, q[2:])):
-            x = side * pr.pivot_x_mm - side * (pr.proximal_length_mm * np.sin(q1)
-                                                + pr.distal_length_mm * np.sin(q1 + q2))
-            y = -(pr.proximal_length_mm * np.cos(q1) + pr.distal_length_mm * np.cos(q1 + q2))
-            tips.append((x, y))
+            x = side * (pr.pivot_x_mm - l1 * math.sin(q1) - l2 * math.sin(q1 + q2))
+            tips.append((x, self._tip_heights((q1, q2))[0]))
         return np.array(tips)
+
+    def _tip_heights(self, q) -> list[float]:
+        """Fingertip heights (mm) for joint angles ``q`` (pairs of proximal, distal angles)."""
+        l1, l2 = self.params.proximal_length_mm, self.params.distal_length_mm
+        return [-(l1 * math.cos(q[i]) + l2 * math.cos(q[i] + q[i + 1])) for i in range(0, len(q), 2)]
 
     def close(self) -> None:
         """Disconnect this hand's physics client."""
@@ -215,7 +221,7 @@ class CompliantHand:
             self._client.disconnect()
             self._client = None
 
-    def __enter__(self) -> "CompliantHand":
+    def __enter__(self) -> CompliantHand:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -242,36 +248,47 @@ class CompliantHand:
         Returns the tendon tensions averaged over the last ``average_last`` substeps.
         """
         b = self._bodies
-        c = self._client
+        # Raw pybullet calls on this hand's own client id: BulletClient builds a functools.partial on
+        # every attribute access, which costs more than the arithmetic of the torque law.
+        cid = self._client._client
+        get_states, set_control, step_sim = p.getJointStates, p.setJointMotorControlArray, p.stepSimulation
         hand, joints = b.hand, list(b.finger_joints)
-        kt, ra, r, k, damp = self._kt, self._ra, self._r, self._k, self._c
-        a0l, a0r = float(a_from[0]), float(a_from[1])
-        dl, dr = float(a_to[0] - a_from[0]) / substeps, float(a_to[1] - a_from[1]) / substeps
+        kt, ra = self._kt, self._ra
+        r0, r1, r2, r3 = (float(v) for v in self._r)
+        k0, k1, k2, k3 = (float(v) for v in self._k)
+        c0, c1, c2, c3 = (float(v) for v in self._c)
+        # T = kt * (ra * a - r_p q_p - r_d q_d) with a ramped linearly: fold the constants once.
+        base_l, base_r = kt * ra * float(a_from[0]), kt * ra * float(a_from[1])
+        ramp_l = kt * ra * float(a_to[0] - a_from[0]) / substeps
+        ramp_r = kt * ra * float(a_to[1] - a_from[1]) / substeps
+        b0, b1, b2, b3 = kt * r0, kt * r1, kt * r2, kt * r3
         torque_ctrl = p.TORQUE_CONTROL
-        total = np.zeros(2)
+        sum_l = sum_r = 0.0
         start_avg = substeps - average_last
         for i in range(1, substeps + 1):
-            js = c.getJointStates(hand, joints)
-            q = (js[0][0], js[1][0], js[2][0], js[3][0])
-            dq = (js[0][1], js[1][1], js[2][1], js[3][1])
-            tl = kt * max(0.0, ra * (a0l + dl * i) - r[0] * q[0] - r[1] * q[1])
-            tr = kt * max(0.0, ra * (a0r + dr * i) - r[2] * q[2] - r[3] * q[3])
-            tau = [
-                r[0] * tl - k[0] * q[0] - damp[0] * dq[0],
-                r[1] * tl - k[1] * q[1] - damp[1] * dq[1],
-                r[2] * tr - k[2] * q[2] - damp[2] * dq[2],
-                r[3] * tr - k[3] * q[3] - damp[3] * dq[3],
-            ]
-            c.setJointMotorControlArray(hand, joints, torque_ctrl, forces=tau)
-            c.stepSimulation()
+            (q0, v0, _, _), (q1, v1, _, _), (q2, v2, _, _), (q3, v3, _, _) = get_states(hand, joints, cid)
+            tl = base_l + ramp_l * i - b0 * q0 - b1 * q1
+            tr = base_r + ramp_r * i - b2 * q2 - b3 * q3
+            if tl < 0.0:  # a tendon pulls, never pushes
+                tl = 0.0
+            if tr < 0.0:
+                tr = 0.0
+            set_control(hand, joints, torque_ctrl, forces=(
+                r0 * tl - k0 * q0 - c0 * v0,
+                r1 * tl - k1 * q1 - c1 * v1,
+                r2 * tr - k2 * q2 - c2 * v2,
+                r3 * tr - k3 * q3 - c3 * v3,
+            ), physicsClientId=cid)
+            step_sim(physicsClientId=cid)
             if i > start_avg:
-                total[0] += tl
-                total[1] += tr
+                sum_l += tl
+                sum_r += tr
+        total = np.array([sum_l, sum_r])
         return total / average_last
 
     def _object_xy(self) -> np.ndarray:
         b = self._bodies
-        js = self._client.getJointStates(b.obj, b.object_joints[:2])
+        js = p.getJointStates(b.obj, b.object_joints[:2], self._client._client)
         return np.array([js[0][0], js[1][0]]) / MM
 
     def _hold_object(self, hold: bool) -> None:
@@ -290,15 +307,18 @@ class CompliantHand:
         self._client.resetJointState(b.obj, b.object_joints[1], y0 * MM)
         self._hold_object(True)
         dt = control.time_step_s
-        step = g.close_rate_rad_per_s * dt
+        chunk = 10  # physics steps between checks of load and contact
+        step = g.close_rate_rad_per_s * dt * chunk
         a = np.zeros(2)
         loads = np.zeros(2)
-        for _ in range(int(g.max_close_s / dt)):
-            closing = loads < g.grasp_load_n
+        for _ in range(int(g.max_close_s / (dt * chunk))):
+            # A finger closes until it touches the object *and* its tendon carries the grasp load (a
+            # fast-closing, well-damped finger builds tension before it arrives).
+            closing = (loads < g.grasp_load_n) | ~np.array(self._finger_contacts())
             if not closing.any():
                 break
             a_next = a + step * closing
-            loads = self._run(a, a_next, 1, 1)
+            loads = self._run(a, a_next, chunk, 1)
             a = a_next
         else:
             raise GraspError(f"the fingers did not reach the grasp load {g.grasp_load_n} N "
@@ -316,27 +336,29 @@ class CompliantHand:
     # ------------------------------------------------------------------ failure rules
     def _finger_contacts(self) -> tuple[bool, bool]:
         b = self._bodies
-        links = {cp[3] for cp in self._client.getContactPoints(bodyA=b.hand, bodyB=b.obj)}
+        links = {cp[3] for cp in p.getContactPoints(b.hand, b.obj, physicsClientId=self._client._client)}
         return bool(links & {0, 1}), bool(links & {2, 3})
 
     def _classify(self, xy_before: np.ndarray, limited: bool) -> Failure:
+        # Plain floats: this runs every control step, where numpy's per-call overhead would dominate.
         f = self.config.failure
-        s = self._state
-        if not np.all(np.isfinite(s)):
+        x, y, load_l, load_r = (float(v) for v in self._state)
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(load_l) and math.isfinite(load_r)):
             return Failure.DROP
-        if np.any(s[2:] > f.overload_n):
+        if load_l > f.overload_n or load_r > f.overload_n:
             return Failure.OVERLOAD
         q = self.joint_angles()
-        if limited or np.any(q[[0, 2]] > f.proximal_max_rad) or np.any(q[[1, 3]] > f.distal_max_rad):
+        if limited or max(q[0], q[2]) > f.proximal_max_rad or max(q[1], q[3]) > f.distal_max_rad:
             return Failure.LIMIT
         # A slip is a fall: a sudden upward snap of the object against the palm is a (hard to predict)
         # transition, not a failure.
-        if xy_before[1] - s[1] > f.slip_mm_per_step:
+        if float(xy_before[1]) - y > f.slip_mm_per_step:
             return Failure.DROP
-        if s[1] < self.fingertips_mm()[:, 1].min():  # fell out below both fingertips
+        if y < min(self._tip_heights(q)):  # fell out below both fingertips
             return Failure.DROP
-        contacts = np.array(self._finger_contacts())
-        self._no_contact_steps = np.where(contacts, 0, self._no_contact_steps + 1)
-        if np.any(self._no_contact_steps >= f.contact_loss_steps):
+        left, right = self._finger_contacts()
+        self._no_contact[0] = 0 if left else self._no_contact[0] + 1
+        self._no_contact[1] = 0 if right else self._no_contact[1] + 1
+        if max(self._no_contact) >= f.contact_loss_steps:
             return Failure.DROP
         return Failure.NONE

@@ -30,7 +30,7 @@ def plot_workspace(table: pd.DataFrame, arcs: pd.DataFrame, path: str | Path, ti
                  f"{table['episode'].nunique()} episodes)")
     ax = axes[1]
     colours = plt.cm.plasma(np.linspace(0.0, 0.8, max(1, arcs["preload"].nunique())))
-    for colour, (preload, group) in zip(colours, arcs.groupby("preload")):
+    for colour, (preload, group) in zip(colours, arcs.groupby("preload"), strict=False):
         for direction, arc in group.groupby("direction"):
             ax.plot(arc["x_mm"], arc["y_mm"], color=colour, lw=1.8,
                     label=f"close {preload} steps, then roll" if direction == "left" else None)
