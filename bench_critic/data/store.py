@@ -26,7 +26,7 @@ import pyarrow.parquet as pq
 
 from bench_critic.data.episodes import COLUMNS, EpisodeTask, quasi_static_arcs, run_episode
 from bench_critic.executors import Executor, SerialExecutor
-from bench_critic.hand.hand import STATE_NAMES
+from bench_critic.hand.hand import HAND_MODEL_VERSION, STATE_NAMES
 from bench_critic.hashing import config_hash
 from bench_critic.scenario import Scenario
 from bench_critic.seeding import generator
@@ -38,9 +38,16 @@ FORMAT_VERSION = 1
 
 def data_key(scenario: Scenario) -> str:
     """Cache key of the scenario's episodes."""
-    return config_hash({"format": FORMAT_VERSION, "seed": scenario.seed,
+    return config_hash({"format": FORMAT_VERSION, "hand_model": HAND_MODEL_VERSION,
+                        "pybullet": _pybullet_version(), "seed": scenario.seed,
                         "hand": scenario.hand.model_dump(mode="json"),
                         "collection": scenario.data.collection_key()})
+
+
+def _pybullet_version() -> str:
+    from importlib import metadata
+
+    return metadata.version("pybullet")
 
 
 @dataclass

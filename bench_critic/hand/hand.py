@@ -28,6 +28,9 @@ from bench_critic.hand.build import MM, Bodies, build_scene
 from bench_critic.hand.config import HandConfig
 from bench_critic.hand.params import HandParams, perturb
 
+# Bump whenever a change to this package alters trajectories: it is part of every data cache key, so
+# datasets simulated by an older hand are never mistaken for current ones.
+HAND_MODEL_VERSION = 1
 STATE_DIM = 4
 ACTION_DIM = 2
 STATE_NAMES = ("x_mm", "y_mm", "load_left_n", "load_right_n")
