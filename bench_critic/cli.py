@@ -8,24 +8,30 @@ import sys
 import time
 from pathlib import Path
 
-from bench_critic.scenario import PROFILES, ScenarioError, load_scenario
+from bench_critic.hand.errors import GraspError
+from bench_critic.scenario import PROFILES, ProfileNotDefined, ScenarioError, load_scenario
 
 DEFAULT_CACHE = Path(os.environ.get("BENCH_CRITIC_CACHE", ".cache/bench-critic"))
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
+    failed = 0
     for path in args.scenarios:
         profiles = PROFILES if args.profile is None else (args.profile,)
         for profile in profiles:
             try:
                 sc = load_scenario(path, profile)
-            except ScenarioError as err:
-                if args.profile is None and "is not defined in this scenario" in str(err):
+            except ProfileNotDefined:
+                if args.profile is None:  # checking every profile: only the defined ones count
                     continue
                 raise
+            except ScenarioError as err:
+                print(f"bench-critic: error: {err}", file=sys.stderr)
+                failed += 1
+                break
             print(f"{path} [{profile}]: ok  (name {sc.name}, seed {sc.seed}, {sc.data.episodes} episodes, "
                   f"hash {sc.digest()})")
-    return 0
+    return 2 if failed else 0
 
 
 class _Progress:
@@ -74,7 +80,7 @@ def _cmd_collect(args: argparse.Namespace) -> int:
         executor.close()
     command = " ".join(["bench-critic", *sys.argv[1:]]) if args.command_line is None else args.command_line
     summary = write_collection_report(dataset, collector.arcs(), collector.stats, out, command,
-                                      executor=f"{executor_kind} x{workers}")
+                                      scenario=sc.name, seed=sc.seed, executor=f"{executor_kind} x{workers}")
     print(summary)
     print(f"dataset: {collector.dataset_paths()[0]}")
     print(f"report:  {out}/summary.md, {out}/workspace.png")
@@ -111,6 +117,16 @@ def main(argv: list[str] | None = None) -> int:
     except ScenarioError as err:
         print(f"bench-critic: error: {err}", file=sys.stderr)
         return 2
+    except GraspError as err:
+        print(f"bench-critic: error: the hand parameters give no grasp: {err}", file=sys.stderr)
+        return 1
+    except (RuntimeError, OSError) as err:
+        print(f"bench-critic: error: {err}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("bench-critic: interrupted; finished work is kept and the same command resumes from it",
+              file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -10,6 +10,7 @@ field path and what was expected.
 from __future__ import annotations
 
 import copy
+import json
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -26,6 +27,27 @@ PROFILES = ("quick", "default", "paper")
 
 class ScenarioError(ValueError):
     """A scenario file is unreadable or invalid. ``str(err)`` is the complete message for the user."""
+
+
+class ProfileNotDefined(ScenarioError):
+    """The file defines no overrides for the requested (known) profile."""
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """A safe loader that refuses a key given twice in one mapping (YAML would keep the last)."""
+
+
+def _construct_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False) -> dict:
+    seen = set()
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        if key in seen:
+            raise yaml.constructor.ConstructorError(None, None, f"duplicate key {key!r}", key_node.start_mark)
+        seen.add(key)
+    return loader.construct_mapping(node, deep=deep)
+
+
+_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
 
 
 class ExecutionConfig(Strict):
@@ -65,10 +87,12 @@ def deep_merge(base: dict, override: dict) -> dict:
 def _read_yaml(path: Path) -> dict:
     try:
         text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as err:
+        raise ScenarioError(f"{path}: not a UTF-8 text file (byte {err.start})") from None
     except OSError as err:
         raise ScenarioError(f"{path}: cannot read the scenario file ({err.strerror or err})") from None
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
@@ -128,7 +152,7 @@ def resolve_dict(path: str | Path, profile: str = "default") -> dict:
         raise ScenarioError(f"{path}: profiles: unknown profile {unknown[0]!r}; expected one of {', '.join(PROFILES)}")
     if profile != "default" and profile not in profiles:
         defined = ", ".join(["default", *sorted(profiles)])
-        raise ScenarioError(f"{path}: profile {profile!r} is not defined in this scenario (defined: {defined})")
+        raise ProfileNotDefined(f"{path}: profile {profile!r} is not defined in this scenario (defined: {defined})")
     overrides = profiles.get(profile) or {}
     if not isinstance(overrides, dict):
         raise ScenarioError(f"{path}: profiles.{profile}: expected a mapping of overrides")
@@ -150,6 +174,8 @@ def load_scenario(path: str | Path, profile: str = "default", overrides: dict[st
     if overrides:
         data = deep_merge(data, overrides)
     try:
-        return Scenario.model_validate(data)
+        # Strict JSON-mode validation: YAML lists may fill tuples, but "40" is no integer, 12.5 no
+        # count and "yes" no boolean -- no silent coercion.
+        return Scenario.model_validate_json(json.dumps(data), strict=True)
     except ValidationError as err:
         raise ScenarioError(_format_errors(path, profile, err)) from None

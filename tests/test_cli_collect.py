@@ -38,7 +38,10 @@ def test_collect_end_to_end_writes_data_report_and_picture(tmp_path):
     again = bench_critic("collect", str(scenario), "--profile", "quick", "--no-progress",
                          "--cache-dir", "cache", "--out", "report2", cwd=tmp_path)
     assert again.returncode == 0, again.stderr
-    assert "collection_transitions_per_s" not in json.loads((tmp_path / "report2" / "summary.json").read_text())
+    second = json.loads((tmp_path / "report2" / "summary.json").read_text())
+    assert "collection_transitions_per_s" not in second  # nothing was simulated
+    for key in ("transitions", "episode_length", "episode_end", "x_mm_p1_p50_p99", "key"):
+        assert second[key] == summary[key]
 
 
 def test_collect_refuses_a_bad_scenario_without_a_traceback(tmp_path):

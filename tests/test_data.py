@@ -1,3 +1,5 @@
+import json
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -7,6 +9,7 @@ from bench_critic.data.policy import PolicyConfig, random_actions
 from bench_critic.data.store import Collector, data_key, split_episodes, take_fraction
 from bench_critic.executors import LocalExecutor, make_executor
 from bench_critic.hand.hand import Failure
+from bench_critic.tracking.atomic import atomic_write, atomic_write_json
 
 
 def test_random_actions_are_piecewise_constant_bounded_and_seeded():
@@ -97,7 +100,36 @@ def test_collection_resumes_and_rebuilds_corrupt_files(tiny_scenario, tmp_path):
     rebuilt = Collector(tiny_scenario, tmp_path)
     pd.testing.assert_frame_equal(rebuilt.collect().table, first.table)
     assert rebuilt.stats["episodes_run"] == 0
-    assert not list(tmp_path.rglob("*.tmp"))
+    # bytes changed inside an episode file (same size, still a parquet file): its page checksum fails
+    meta_path.unlink()
+    ep0 = col.episode_path(0)
+    raw = bytearray(ep0.read_bytes())
+    for i in range(40, 200, 7):
+        raw[i] ^= 0xFF
+    ep0.write_bytes(bytes(raw))
+    again = Collector(tiny_scenario, tmp_path)
+    pd.testing.assert_frame_equal(again.collect().table, first.table)
+    assert again.stats["episodes_run"] == 1
+    # a writer killed mid-file leaves a temporary that the next collection removes
+    stale = col.dir / ".ep_000009.parquet.abc.tmp"
+    stale.write_bytes(b"partial")
+    meta_path.unlink()
+    Collector(tiny_scenario, tmp_path).collect()
+    assert not stale.exists()
+
+
+def test_atomic_write_leaves_the_target_untouched_when_the_writer_fails(tmp_path):
+    target = tmp_path / "out.json"
+    atomic_write_json(target, {"v": 1})
+
+    def broken(path):
+        path.write_text("half")
+        raise RuntimeError("killed")
+
+    with pytest.raises(RuntimeError):
+        atomic_write(target, broken)
+    assert json.loads(target.read_text()) == {"v": 1}
+    assert [p.name for p in tmp_path.iterdir()] == ["out.json"]
 
 
 def test_a_larger_profile_reuses_the_episodes_of_a_smaller_one(tiny_scenario, tmp_path):
@@ -114,8 +146,12 @@ def test_the_cache_key_follows_what_determines_the_data(tiny_scenario):
     other_seed = tiny_scenario.model_copy(update={"seed": tiny_scenario.seed + 1})
     hand = tiny_scenario.hand.model_copy(update={"grasp": tiny_scenario.hand.grasp.model_copy(
         update={"grasp_load_n": 5.0})})
-    assert len({data_key(tiny_scenario), data_key(other_seed),
-                data_key(tiny_scenario.model_copy(update={"hand": hand}))}) == 3
+    labels = tiny_scenario.data.model_copy(update={"failure_label_before": 5})
+    count = tiny_scenario.data.model_copy(update={"episodes": 99})
+    keys = {data_key(tiny_scenario), data_key(other_seed), data_key(tiny_scenario.model_copy(update={"hand": hand})),
+            data_key(tiny_scenario.model_copy(update={"data": labels}))}
+    assert len(keys) == 4
+    assert data_key(tiny_scenario.model_copy(update={"data": count})) == data_key(tiny_scenario)
 
 
 def test_unknown_executor_is_refused():

@@ -138,10 +138,31 @@ def test_repeated_rollouts_spread_about_a_millimetre_after_hundreds_of_steps(han
 ])
 def test_bad_actions_are_rejected_not_clipped(hand, bad, match):
     hand.reset(1)
-    before = hand.state
+    before = hand.state, hand.actuators, hand.joint_angles()
     with pytest.raises(ValueError, match=match):
         hand.step(bad)
-    assert np.array_equal(hand.state, before)
+    after = hand.state, hand.actuators, hand.joint_angles()
+    assert all(np.array_equal(x, y) for x, y in zip(before, after, strict=True))
+
+
+def test_a_bad_row_in_a_rollout_is_refused_before_anything_moves(hand):
+    hand.reset(1)
+    actions = np.tile((0.5, -0.5), (20, 1))
+    actions[12] = (0.5, 1.5)
+    before = hand.state, hand.actuators, hand.joint_angles()
+    with pytest.raises(ValueError, match=r"actions\[12\]"):
+        hand.rollout(actions)
+    after = hand.state, hand.actuators, hand.joint_angles()
+    assert all(np.array_equal(x, y) for x, y in zip(before, after, strict=True))
+
+
+def test_one_seed_object_gives_the_same_reset_twice(hand):
+    seq = np.random.SeedSequence(42)
+    actions = np.tile((0.5, -0.5), (30, 1))
+    hand.reset(seq)
+    first = hand.rollout(actions).states
+    hand.reset(seq)
+    assert np.array_equal(hand.rollout(actions).states, first)
 
 
 def test_step_after_a_failure_or_before_reset_is_an_error():

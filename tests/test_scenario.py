@@ -102,3 +102,35 @@ def test_cli_validate_prints_the_message_without_a_traceback(tmp_path):
     ok = subprocess.run([sys.executable, "-m", "bench_critic.cli", "validate", str(SCENARIOS / "horseshoe.yaml")],
                         capture_output=True, text=True)
     assert ok.returncode == 0 and "[quick]: ok" in ok.stdout and "[paper]: ok" in ok.stdout
+
+
+@pytest.mark.parametrize("text, field", [
+    ("name: x\ndata: {episodes: '40'}\n", "data.episodes"),
+    ("name: x\ndata: {max_steps: 12.5}\n", "data.max_steps"),
+    ("name: x\nseed: true\n", "seed"),
+    ("name: x\nhand: {variation: {enabled: 'yes'}}\n", "hand.variation.enabled"),
+])
+def test_values_are_not_coerced_silently(tmp_path, text, field):
+    with pytest.raises(ScenarioError, match=rf"\n  {field}: "):
+        load_scenario(write(tmp_path, text))
+
+
+def test_a_key_given_twice_is_refused(tmp_path):
+    with pytest.raises(ScenarioError, match="duplicate key 'seed'"):
+        load_scenario(write(tmp_path, "name: x\nseed: 1\nseed: 2\n"))
+
+
+def test_a_binary_file_is_refused_clearly(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_bytes(b"name: x\n\xff\xfe\x00")
+    with pytest.raises(ScenarioError, match="not a UTF-8 text file"):
+        load_scenario(path)
+
+
+def test_cli_validate_reports_every_bad_file(tmp_path):
+    a = write(tmp_path, "name: a\nseed: -1\n", "a.yaml")
+    b = write(tmp_path, "name: b\nhand: {gasp: {}}\n", "b.yaml")
+    res = subprocess.run([sys.executable, "-m", "bench_critic.cli", "validate", str(a), str(b)],
+                         capture_output=True, text=True)
+    assert res.returncode == 2
+    assert f"{a}" in res.stderr and f"{b}" in res.stderr and "hand.gasp: unknown field" in res.stderr

@@ -33,5 +33,6 @@ class DataConfig(Strict):
     split: SplitConfig = SplitConfig()
 
     def collection_key(self) -> dict:
-        """What determines one episode's content (the episode count and split do not)."""
-        return {"max_steps": self.max_steps, "policy": self.policy.model_dump(mode="json")}
+        """What determines one episode's stored content (the episode count and split do not)."""
+        return {"max_steps": self.max_steps, "policy": self.policy.model_dump(mode="json"),
+                "failure_label_before": self.failure_label_before}

@@ -24,30 +24,39 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from bench_critic.data.episodes import COLUMNS, EpisodeTask, quasi_static_arcs, run_episode
+from bench_critic.data.episodes import (
+    ACTION_NAMES,
+    COLUMNS,
+    NEXT_NAMES,
+    EpisodeTask,
+    quasi_static_arcs,
+    run_episode,
+)
 from bench_critic.executors import Executor, SerialExecutor
 from bench_critic.hand.hand import HAND_MODEL_VERSION, STATE_NAMES
 from bench_critic.hashing import config_hash
 from bench_critic.scenario import Scenario
 from bench_critic.seeding import generator
-from bench_critic.tracking.atomic import atomic_write, atomic_write_json, sha256_file
+from bench_critic.tracking.atomic import atomic_write, atomic_write_json, remove_stale_temporaries, sha256_file
 from bench_critic.tracking.provenance import provenance
 
+# Bump when the random-action policy or the episode table changes what an episode stores.
 FORMAT_VERSION = 1
 
 
 def data_key(scenario: Scenario) -> str:
     """Cache key of the scenario's episodes."""
     return config_hash({"format": FORMAT_VERSION, "hand_model": HAND_MODEL_VERSION,
-                        "pybullet": _pybullet_version(), "seed": scenario.seed,
+                        "pybullet": _version("pybullet"), "numpy": _version("numpy"), "seed": scenario.seed,
                         "hand": scenario.hand.model_dump(mode="json"),
                         "collection": scenario.data.collection_key()})
 
 
-def _pybullet_version() -> str:
+def _version(package: str) -> str:
+    """The release of a package that episodes depend on (physics: pybullet; random streams: numpy)."""
     from importlib import metadata
 
-    return metadata.version("pybullet")
+    return metadata.version(package)
 
 
 @dataclass
@@ -69,8 +78,17 @@ class Dataset:
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(states (N, 4), actions (N, 2), next states (N, 4)) as float arrays."""
         t = self.table
-        return (t[list(STATE_NAMES)].to_numpy(float), t[["u_left", "u_right"]].to_numpy(float),
-                t[[f"next_{n}" for n in STATE_NAMES]].to_numpy(float))
+        return (t[list(STATE_NAMES)].to_numpy(float), t[list(ACTION_NAMES)].to_numpy(float),
+                t[list(NEXT_NAMES)].to_numpy(float))
+
+
+def episode_stats(table: pd.DataFrame) -> dict:
+    """Episode lengths (median, mean, min, max) and how episodes ended (counts by failure kind)."""
+    lengths = table.groupby("episode", observed=True).size()
+    ends = table.groupby("episode", observed=True)["failure"].last().astype(str).value_counts()
+    return {"episode_length": {"median": float(lengths.median()), "mean": round(float(lengths.mean()), 1),
+                               "min": int(lengths.min()), "max": int(lengths.max())},
+            "episode_end": {str(k): int(v) for k, v in ends.items()}}
 
 
 def split_episodes(episode_ids, model_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -99,7 +117,12 @@ def _write_table(path: Path, table: pd.DataFrame, metadata: dict[str, str]) -> N
     arrow = pa.Table.from_pandas(table, preserve_index=False)
     arrow = arrow.replace_schema_metadata({**(arrow.schema.metadata or {}),
                                            **{k.encode(): v.encode() for k, v in metadata.items()}})
-    atomic_write(path, lambda p: pq.write_table(arrow, p))
+    # Page checksums: a file whose bytes changed fails to read instead of loading altered numbers.
+    atomic_write(path, lambda p: pq.write_table(arrow, p, write_page_checksum=True))
+
+
+def _read_table(path: Path) -> pa.Table:
+    return pq.read_table(path, page_checksum_verification=True)
 
 
 def _read_episode(path: Path, index: int) -> pd.DataFrame | None:
@@ -107,7 +130,7 @@ def _read_episode(path: Path, index: int) -> pd.DataFrame | None:
     if not path.is_file():
         return None
     try:
-        arrow = pq.read_table(path)
+        arrow = _read_table(path)
         meta = arrow.schema.metadata or {}
         if meta.get(b"bench_critic.episode") != str(index).encode() or list(arrow.column_names) != list(COLUMNS):
             return None
@@ -157,7 +180,7 @@ class Collector:
             meta = json.loads(meta_path.read_text())
             if meta.get("sha256") != sha256_file(table_path):
                 return None
-            return Dataset(pq.read_table(table_path).to_pandas(), meta)
+            return Dataset(_read_table(table_path).to_pandas(), meta)
         except (OSError, ValueError, pa.ArrowException):
             return None
 
@@ -168,6 +191,7 @@ class Collector:
             self.stats = {"episodes_run": 0, "transitions_run": 0, "seconds": 0.0}
             return done
         self.dir.mkdir(parents=True, exist_ok=True)
+        remove_stale_temporaries(self.dir)
         tables: dict[int, pd.DataFrame] = {}
         missing = []
         for i in range(self.n_episodes):
@@ -199,7 +223,7 @@ class Collector:
         path = self.dir / "arcs.parquet"
         if path.is_file():
             try:
-                return pq.read_table(path).to_pandas()
+                return _read_table(path).to_pandas()
             except (OSError, pa.ArrowException):
                 pass
         arcs = quasi_static_arcs(self.scenario.hand, self.scenario.seed)
@@ -214,8 +238,6 @@ class Collector:
         table = pd.concat([tables[i] for i in range(self.n_episodes)], ignore_index=True)
         table_path, meta_path = self.dataset_paths()
         _write_table(table_path, table, {})
-        per_episode = table.groupby("episode", observed=True).size()
-        last = table.groupby("episode", observed=True)["failure"].last()
         meta = {
             "key": self.key,
             "format": FORMAT_VERSION,
@@ -223,9 +245,7 @@ class Collector:
             "seed": self.scenario.seed,
             "episodes": self.n_episodes,
             "transitions": int(len(table)),
-            "episode_length": {"median": float(per_episode.median()), "min": int(per_episode.min()),
-                               "max": int(per_episode.max())},
-            "episode_end": {str(k): int(v) for k, v in last.astype(str).value_counts().items()},
+            **episode_stats(table),
             "hand": self.scenario.hand.model_dump(mode="json"),
             "data": self.scenario.data.model_dump(mode="json"),
             "sha256": sha256_file(table_path),

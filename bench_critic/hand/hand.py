@@ -26,6 +26,7 @@ from pybullet_utils import bullet_client
 
 from bench_critic.hand.build import MM, Bodies, build_scene
 from bench_critic.hand.config import HandConfig
+from bench_critic.hand.errors import GraspError
 from bench_critic.hand.params import HandParams, perturb
 
 # Bump whenever a change to this package alters trajectories: it is part of every data cache key, so
@@ -45,10 +46,6 @@ class Failure(enum.StrEnum):
     LIMIT = "limit"
 
 
-class GraspError(RuntimeError):
-    """The grasp could not be formed (the parameters leave the object unheld)."""
-
-
 @dataclass(frozen=True)
 class Trajectory:
     """States visited by an open-loop action sequence; ``states[0]`` is the start state."""
@@ -56,6 +53,12 @@ class Trajectory:
     states: np.ndarray  # (T + 1, 4) for T executed steps
     actions: np.ndarray  # (T, 2) the actions executed (the sequence is cut at a failure)
     failure: Failure  # the failure that ended it, or NONE
+
+
+def child_seed(seed: int | np.random.SeedSequence, k: int) -> np.random.SeedSequence:
+    """Child ``k`` of ``seed``, derived without mutating it (``SeedSequence.spawn`` counts its calls)."""
+    seq = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+    return np.random.SeedSequence(seq.entropy, spawn_key=(*seq.spawn_key, k), pool_size=seq.pool_size)
 
 
 @contextlib.contextmanager
@@ -134,8 +137,7 @@ class CompliantHand:
         ``seed`` drives this rollout's variation (parameter jitter and actuation noise); the same seed
         gives the same start state and, for the same actions, the same trajectory.
         """
-        seq = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
-        jitter_seq, noise_seq = seq.spawn(2)
+        jitter_seq, noise_seq = (child_seed(seed, k) for k in (0, 1))
         variation = self.config.variation
         if variation.enabled:
             self.params = perturb(self.hand_params, variation.rollout, np.random.default_rng(jitter_seq))
@@ -146,10 +148,12 @@ class CompliantHand:
         # A fresh world each reset: no contact cache or solver warm start survives from the last episode,
         # so an episode's outcome depends on its seed alone, whichever worker ran what before.
         limits = self.config.failure
-        self._bodies = build_scene(self._client, self.params, control.time_step_s, control.solver_iterations,
-                                   (limits.proximal_max_rad, limits.distal_max_rad))
+        self._bodies = None  # until the grasp has formed, step() refuses to run
+        bodies = build_scene(self._client, self.params, control.time_step_s, control.solver_iterations,
+                             (limits.proximal_max_rad, limits.distal_max_rad))
         self._set_gains()
-        self._grasp()
+        self._grasp(bodies)
+        self._bodies = bodies
         self._failed = None
         self._no_contact = [0, 0]
         return self.state
@@ -186,6 +190,11 @@ class CompliantHand:
         acts = np.asarray(actions, dtype=float)
         if acts.ndim != 2 or acts.shape[1] != ACTION_DIM:
             raise ValueError(f"actions must have shape (T, {ACTION_DIM}), got shape {acts.shape}")
+        for t, row in enumerate(acts):  # all rows before the first step: a bad row moves nothing
+            try:
+                check_action(row)
+            except ValueError as err:
+                raise ValueError(f"actions[{t}]: {err}") from None
         states = [self.state]
         failure = Failure.NONE
         for t in range(len(acts)):
@@ -204,19 +213,17 @@ class CompliantHand:
 
     def fingertips_mm(self) -> np.ndarray:
         """Positions (2, 2) of the two fingertips (the distal capsules' end centres), mm."""
-        q = self.joint_angles()
+        return np.array(self._tips(self.joint_angles()))
+
+    def _tips(self, q) -> list[tuple[float, float]]:
+        """Fingertip (x, y) in mm for joint angles q = (left prox, left dist, right prox, right dist)."""
         pr = self.params
         l1, l2 = pr.proximal_length_mm, pr.distal_length_mm
         tips = []
-        for side, (q1, q2) in ((-1.0, q[:2]), (1.0, q[2:])):
+        for side, q1, q2 in ((-1.0, q[0], q[1]), (1.0, q[2], q[3])):
             x = side * (pr.pivot_x_mm - l1 * math.sin(q1) - l2 * math.sin(q1 + q2))
-            tips.append((x, self._tip_heights((q1, q2))[0]))
-        return np.array(tips)
-
-    def _tip_heights(self, q) -> list[float]:
-        """Fingertip heights (mm) for joint angles ``q`` (pairs of proximal, distal angles)."""
-        l1, l2 = self.params.proximal_length_mm, self.params.distal_length_mm
-        return [-(l1 * math.cos(q[i]) + l2 * math.cos(q[i] + q[i + 1])) for i in range(0, len(q), 2)]
+            tips.append((x, -(l1 * math.cos(q1) + l2 * math.cos(q1 + q2))))
+        return tips
 
     def close(self) -> None:
         """Disconnect this hand's physics client."""
@@ -301,10 +308,17 @@ class CompliantHand:
         self._client.setJointMotorControlArray(b.obj, joints, p.VELOCITY_CONTROL, targetVelocities=[0.0] * 3,
                                                forces=[force] * 3)
 
-    def _grasp(self) -> None:
+    def _grasp(self, b: Bodies) -> None:
+        self._bodies = b
+        try:
+            self._form_grasp(b)
+        except BaseException:
+            self._bodies = None
+            raise
+
+    def _form_grasp(self, b: Bodies) -> None:
         g = self.config.grasp
         control = self.config.control
-        b = self._bodies
         x0, y0 = g.object_start_mm
         self._client.resetJointState(b.obj, b.object_joints[0], x0 * MM)
         self._client.resetJointState(b.obj, b.object_joints[1], y0 * MM)
@@ -351,13 +365,16 @@ class CompliantHand:
         if load_l > f.overload_n or load_r > f.overload_n:
             return Failure.OVERLOAD
         q = self.joint_angles()
-        if limited or max(q[0], q[2]) > f.proximal_max_rad or max(q[1], q[3]) > f.distal_max_rad:
+        # The joints' stops sit at these limits, so "at the limit" means within a hair of the stop.
+        margin = 0.01
+        if (limited or max(q[0], q[2]) > f.proximal_max_rad - margin
+                or max(q[1], q[3]) > f.distal_max_rad - margin):
             return Failure.LIMIT
         # A slip is a fall: a sudden upward snap of the object against the palm is a (hard to predict)
         # transition, not a failure.
         if float(xy_before[1]) - y > f.slip_mm_per_step:
             return Failure.DROP
-        if y < min(self._tip_heights(q)):  # fell out below both fingertips
+        if y < min(tip[1] for tip in self._tips(q)):  # fell out below both fingertips
             return Failure.DROP
         left, right = self._finger_contacts()
         self._no_contact[0] = 0 if left else self._no_contact[0] + 1

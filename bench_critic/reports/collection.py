@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bench_critic.data.store import Dataset
+from bench_critic.data.store import Dataset, episode_stats
 from bench_critic.reports.workspace import plot_workspace
 from bench_critic.tracking.atomic import atomic_write_json, atomic_write_text
 
@@ -15,16 +15,12 @@ from bench_critic.tracking.atomic import atomic_write_json, atomic_write_text
 def collection_summary(dataset: Dataset, stats: dict) -> dict:
     """Numbers that describe a dataset: sizes, episode lengths, how episodes end, visited ranges."""
     t = dataset.table
-    lengths = t.groupby("episode", observed=True).size()
-    ends = t.groupby("episode", observed=True)["failure"].last().astype(str).value_counts()
     step = np.hypot(t["next_x_mm"] - t["x_mm"], t["next_y_mm"] - t["y_mm"])
     pct = lambda col: [round(float(v), 1) for v in np.percentile(t[col], [1, 50, 99])]  # noqa: E731
     out = {
         "episodes": int(t["episode"].nunique()),
         "transitions": int(len(t)),
-        "episode_length": {"median": float(lengths.median()), "mean": round(float(lengths.mean()), 1),
-                           "min": int(lengths.min()), "max": int(lengths.max())},
-        "episode_end": {k: int(v) for k, v in ends.items()},
+        **episode_stats(t),
         "x_mm_p1_p50_p99": pct("x_mm"),
         "y_mm_p1_p50_p99": pct("y_mm"),
         "load_n_p1_p50_p99": pct("load_left_n"),
@@ -38,19 +34,19 @@ def collection_summary(dataset: Dataset, stats: dict) -> dict:
 
 
 def write_collection_report(dataset: Dataset, arcs: pd.DataFrame, stats: dict, out: str | Path,
-                            command: str, executor: str = "") -> str:
+                            command: str, scenario: str, seed: int, executor: str = "") -> str:
     """Write summary.md, summary.json and workspace.png into ``out``; return the markdown."""
     out = Path(out)
     summary = collection_summary(dataset, stats)
     meta = dataset.meta
     git = meta.get("provenance", {}).get("git", {})
     plot_workspace(dataset.table, arcs, out / "workspace.png",
-                   title=f"{meta.get('scenario', '')}: workspace of the simulated compliant hand")
+                   title=f"{scenario}: workspace of the simulated compliant hand", seed=seed)
     lines = [
-        f"# Collection: {meta.get('scenario', '')}",
+        f"# Collection: {scenario}",
         "",
-        f"Made by `{command}` (dataset key `{meta.get('key')}`, seed {meta.get('seed')}, "
-        f"commit `{git.get('commit')}`{' (dirty)' if git.get('dirty') else ''}, executor {executor}).",
+        f"Made by `{command}` (dataset key `{meta.get('key')}`, seed {seed}, dataset built at commit "
+        f"`{git.get('commit')}`{' (dirty)' if git.get('dirty') else ''}, executor {executor}).",
         "",
         "| quantity | value |",
         "| --- | --- |",
@@ -67,5 +63,6 @@ def write_collection_report(dataset: Dataset, arcs: pd.DataFrame, stats: dict, o
     ]
     md = "\n".join(lines)
     atomic_write_text(out / "summary.md", md)
-    atomic_write_json(out / "summary.json", {"command": command, "key": meta.get("key"), **summary})
+    atomic_write_json(out / "summary.json", {"command": command, "scenario": scenario, "seed": seed,
+                                             "key": meta.get("key"), **summary})
     return md

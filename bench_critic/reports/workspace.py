@@ -11,6 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from bench_critic.seeding import generator  # noqa: E402
 from bench_critic.tracking.atomic import atomic_write  # noqa: E402
 
 
@@ -20,8 +21,8 @@ def plot_workspace(table: pd.DataFrame, arcs: pd.DataFrame, path: str | Path, ti
     fig, axes = plt.subplots(1, 2, figsize=(12, 5.2), constrained_layout=True)
     ax = axes[0]
     idx = np.arange(len(table))
-    if len(idx) > max_points:
-        idx = np.sort(np.random.default_rng(seed).choice(idx, max_points, replace=False))
+    if len(idx) > max_points:  # a seeded subsample keeps the picture reproducible
+        idx = np.sort(generator(seed, "report:workspace").choice(idx, max_points, replace=False))
     sub = table.iloc[idx]
     load = 0.5 * (sub["load_left_n"] + sub["load_right_n"])
     sc = ax.scatter(sub["x_mm"], sub["y_mm"], c=load, s=1.5, cmap="viridis", alpha=0.6, linewidths=0)

@@ -10,23 +10,50 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+TMP_SUFFIX = ".tmp"
+
+
+def _umask_mode() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
 
 def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
-    """Call ``write(tmp_path)`` and rename the result to ``path``; a failure leaves ``path`` untouched."""
+    """Call ``write(tmp_path)`` and rename the result to ``path``; a failure leaves ``path`` untouched.
+
+    The file is fsynced before the rename and the directory after it, so a completion marker written
+    last survives a crash only if everything before it does.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=TMP_SUFFIX, dir=path.parent)
     os.close(fd)
     tmp_path = Path(tmp)
     try:
         write(tmp_path)
+        os.chmod(tmp_path, _umask_mode())  # mkstemp makes 0600 files
         with open(tmp_path, "rb") as fh:
             os.fsync(fh.fileno())
         os.replace(tmp_path, path)
     except BaseException:
         tmp_path.unlink(missing_ok=True)
         raise
+    dir_fd = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(dir_fd)
+    finally:
+        os.close(dir_fd)
     return path
+
+
+def remove_stale_temporaries(directory: str | Path) -> int:
+    """Delete temporary files that a killed writer left in ``directory``; return how many."""
+    n = 0
+    for leftover in Path(directory).glob(f".*{TMP_SUFFIX}"):
+        leftover.unlink(missing_ok=True)
+        n += 1
+    return n
 
 
 def atomic_write_text(path: str | Path, text: str) -> Path:
