@@ -1,4 +1,4 @@
-"""The ``bench-critic`` command line: ``validate`` and ``collect`` (the runner's stages come later)."""
+"""The ``bench-critic`` command line: ``validate``, ``collect``, ``run`` and ``report``."""
 
 from __future__ import annotations
 
@@ -87,6 +87,47 @@ def _cmd_collect(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_run(args: argparse.Namespace) -> int:
+    from bench_critic.executors import make_executor
+    from bench_critic.experiments import get_kind
+    from bench_critic.tracking.rundir import RunDir
+
+    sc = load_scenario(args.scenario, args.profile)
+    kind = get_kind(sc.kind)
+    executor_kind = args.executor or sc.execution.executor
+    workers = args.workers or sc.execution.workers
+    command = " ".join(["bench-critic", *sys.argv[1:]]) if args.command_line is None else args.command_line
+    run_dir = RunDir.create(sc, command, args.out)
+    progress = _Progress(not args.no_progress)
+    executor = make_executor(executor_kind, workers)
+    try:
+        run_dir.record(execution={"executor": executor_kind, "workers": workers})
+        kind.run(sc, run_dir, args.cache_dir, executor, progress)
+    finally:
+        progress.close()
+        executor.close()
+    run_dir.complete()
+    report = run_dir.path / ("report.md" if (run_dir.path / "report.md").exists() else "summary.md")
+    print(report.read_text())
+    print(f"run directory: {run_dir.path}")
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from bench_critic.experiments import get_kind
+    from bench_critic.tracking.rundir import read_manifest
+
+    for run_dir in args.run_dirs:
+        manifest = read_manifest(run_dir)
+        if manifest.get("status") != "complete":
+            print(f"bench-critic: error: {run_dir}: the run is not complete (status {manifest.get('status')!r})",
+                  file=sys.stderr)
+            return 1
+        get_kind(manifest["kind"]).report(run_dir)
+        print(f"{run_dir}: report rebuilt")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="bench-critic", description=__doc__)
     sub = parser.add_subparsers(dest="cmd", required=True)
@@ -104,6 +145,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--command-line", default=None, help=argparse.SUPPRESS)
     p.set_defaults(func=_cmd_collect)
+    p = sub.add_parser("run", help="run every stage the scenario needs into a run directory")
+    p.add_argument("scenario", metavar="SCENARIO")
+    p.add_argument("--profile", choices=PROFILES, default="default")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: the scenario's)")
+    p.add_argument("--executor", choices=("local", "ray"), default=None)
+    p.add_argument("--cache-dir", type=Path, default=DEFAULT_CACHE)
+    p.add_argument("--out", default=None, help="run directory (default runs/<name>/<UTC time>-<hash>)")
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--command-line", default=None, help=argparse.SUPPRESS)
+    p.set_defaults(func=_cmd_run)
+    p = sub.add_parser("report", help="rebuild the reports of finished runs from their stored tables")
+    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
+    p.set_defaults(func=_cmd_report)
     return parser
 
 
@@ -120,7 +174,7 @@ def main(argv: list[str] | None = None) -> int:
     except GraspError as err:
         print(f"bench-critic: error: the hand parameters give no grasp: {err}", file=sys.stderr)
         return 1
-    except (RuntimeError, OSError) as err:
+    except (RuntimeError, OSError, ValueError) as err:
         print(f"bench-critic: error: {err}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

@@ -15,12 +15,14 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import Field, ValidationError
+from pydantic import Field, ValidationError, model_validator
 
 from bench_critic.data.config import DataConfig
+from bench_critic.experiments.config import KINDS, ModelSweepConfig
 from bench_critic.hand.config import HandConfig
 from bench_critic.hand.params import Strict
 from bench_critic.hashing import config_hash
+from bench_critic.models.config import ModelsConfig
 
 PROFILES = ("quick", "default", "paper")
 
@@ -62,11 +64,23 @@ class Scenario(Strict):
 
     name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]+$")]
     description: str = ""
+    # What `bench-critic run` does with it: one module per kind in bench_critic/experiments/.
+    kind: KINDS = "collect"
     seed: Annotated[int, Field(ge=0)] = 0
     hand: HandConfig = HandConfig()
     data: DataConfig = DataConfig()
+    models: ModelsConfig = ModelsConfig()
+    model_sweep: ModelSweepConfig | None = None
     execution: ExecutionConfig = ExecutionConfig()
     profile: Literal["quick", "default", "paper"] = "default"
+
+    @model_validator(mode="after")
+    def _study_section_matches_kind(self) -> Scenario:
+        if self.kind == "model_data_sweep" and self.model_sweep is None:
+            raise ValueError("kind 'model_data_sweep' needs a model_sweep section")
+        if self.kind != "model_data_sweep" and self.model_sweep is not None:
+            raise ValueError(f"model_sweep is only read by kind 'model_data_sweep', not {self.kind!r}")
+        return self
 
     def digest(self) -> str:
         """Hash of everything that determines results (execution settings excluded)."""

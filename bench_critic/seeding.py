@@ -23,3 +23,9 @@ def stream(seed: int, name: str, *index: int) -> np.random.SeedSequence:
 def generator(seed: int, name: str, *index: int) -> np.random.Generator:
     """A ``numpy.random.Generator`` on ``stream(seed, name, *index)``."""
     return np.random.default_rng(stream(seed, name, *index))
+
+
+def child_seed(seed: int | np.random.SeedSequence, k: int) -> np.random.SeedSequence:
+    """Child ``k`` of ``seed``, derived without mutating it (``SeedSequence.spawn`` counts its calls)."""
+    seq = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+    return np.random.SeedSequence(seq.entropy, spawn_key=(*seq.spawn_key, k), pool_size=seq.pool_size)

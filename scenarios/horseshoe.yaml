@@ -10,8 +10,8 @@ data:
 profiles:
   quick:
     data:
-      episodes: 24
-      max_steps: 300
+      episodes: 64
+      max_steps: 400
   paper:
     # The paper's simulated data: 1,631,225 transitions over 719 episodes (2,269 steps each on
     # average). Our hand's random episodes end sooner (~320 steps at the default cap), so this profile

@@ -28,6 +28,7 @@ from bench_critic.hand.build import MM, Bodies, build_scene
 from bench_critic.hand.config import HandConfig
 from bench_critic.hand.errors import GraspError
 from bench_critic.hand.params import HandParams, perturb
+from bench_critic.seeding import child_seed
 
 # Bump whenever a change to this package alters trajectories: it is part of every data cache key, so
 # datasets simulated by an older hand are never mistaken for current ones.
@@ -53,12 +54,6 @@ class Trajectory:
     states: np.ndarray  # (T + 1, 4) for T executed steps
     actions: np.ndarray  # (T, 2) the actions executed (the sequence is cut at a failure)
     failure: Failure  # the failure that ended it, or NONE
-
-
-def child_seed(seed: int | np.random.SeedSequence, k: int) -> np.random.SeedSequence:
-    """Child ``k`` of ``seed``, derived without mutating it (``SeedSequence.spawn`` counts its calls)."""
-    seq = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
-    return np.random.SeedSequence(seq.entropy, spawn_key=(*seq.spawn_key, k), pool_size=seq.pool_size)
 
 
 @contextlib.contextmanager

@@ -1,0 +1,40 @@
+"""One module per scenario kind; the registry maps a kind to its ``run`` and report builder.
+
+Each kind's ``run(scenario, run_dir, cache_root, executor, progress)`` does its stages and writes its
+tables and report into the run directory; its report builder rebuilds the report from those tables.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Kind:
+    run: Callable
+    report: Callable
+
+
+def _collect_kind() -> Kind:
+    from bench_critic.experiments import collect
+
+    return Kind(collect.run, collect.report)
+
+
+def _model_sweep_kind() -> Kind:
+    from bench_critic.experiments import model_sweep
+    from bench_critic.reports.model_sweep import write_model_sweep_report
+
+    return Kind(model_sweep.run, write_model_sweep_report)
+
+
+REGISTRY: dict[str, Callable[[], Kind]] = {"collect": _collect_kind, "model_data_sweep": _model_sweep_kind}
+
+
+def get_kind(name: str) -> Kind:
+    """The experiment kind registered as ``name``."""
+    try:
+        return REGISTRY[name]()
+    except KeyError:
+        raise ValueError(f"unknown scenario kind {name!r}; expected one of {', '.join(REGISTRY)}") from None

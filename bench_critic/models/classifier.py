@@ -1,0 +1,93 @@
+"""The failure classifier: probability that a transition from (state, action) fails."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from bench_critic.hand.hand import ACTION_DIM, STATE_DIM
+from bench_critic.models.config import ClassifierConfig
+from bench_critic.models.nets import Standardizer, fold, mlp
+from bench_critic.models.train import TrainResult, train
+from bench_critic.models.transition import (
+    META,
+    WEIGHTS,
+    ModelFileError,
+    _read_meta,
+    _read_weights,
+    check_batch,
+    torch_seed,
+)
+from bench_critic.tracking.atomic import atomic_write, atomic_write_json, sha256_file
+
+
+class FailureClassifier:
+    """A folded network returning the failure logit; ``prob`` is its sigmoid."""
+
+    def __init__(self, net: nn.Sequential, config: ClassifierConfig, info: dict | None = None):
+        self.net = net.eval()
+        self.config = config
+        self.info = info or {}
+
+    def prob(self, states, actions) -> np.ndarray:
+        """Failure probabilities (B,) for a batch of transitions."""
+        s, a = check_batch(states, actions)
+        x = torch.from_numpy(np.concatenate([s, a], axis=1).astype(np.float32))
+        with torch.inference_mode():
+            return torch.sigmoid(self.net(x)[:, 0]).double().numpy()
+
+    def save(self, directory: str | Path) -> Path:
+        directory = Path(directory)
+        state = {k: v.detach().clone() for k, v in self.net.state_dict().items()}
+        atomic_write(directory / WEIGHTS, lambda p: torch.save(state, p))
+        atomic_write_json(directory / META, {"kind": "classifier", "config": self.config.model_dump(mode="json"),
+                                             "sha256": sha256_file(directory / WEIGHTS), "info": self.info})
+        return directory
+
+    @classmethod
+    def load(cls, directory: str | Path) -> FailureClassifier:
+        directory = Path(directory)
+        meta = _read_meta(directory, "classifier")
+        config = ClassifierConfig.model_validate(meta["config"])
+        net = mlp(STATE_DIM + ACTION_DIM, 1, config.hidden, config.layers, config.dropout)
+        try:
+            net.load_state_dict(_read_weights(directory, meta))
+        except RuntimeError as err:
+            raise ModelFileError(f"{directory / WEIGHTS}: weights do not fit the described network: {err}") from None
+        return cls(net, config, meta.get("info", {}))
+
+
+def fit_classifier(train_xy: tuple[np.ndarray, np.ndarray, np.ndarray], val_xy: tuple[np.ndarray, ...],
+                   config: ClassifierConfig, seed: np.random.SeedSequence) -> tuple[FailureClassifier, TrainResult]:
+    """Train on (states, actions, labels) with the positive class weighted by the negative/positive ratio."""
+    def tensors(states, actions, labels):
+        x = torch.from_numpy(np.concatenate([states, actions], axis=1).astype(np.float32))
+        return x, torch.from_numpy(np.asarray(labels, dtype=np.float32))[:, None]
+
+    x, y = tensors(*train_xy)
+    xv, yv = tensors(*val_xy)
+    positives = float(y.sum())
+    if positives == 0 or positives == len(y):
+        raise ValueError("the failure classifier needs both failing and non-failing transitions to train on")
+    # Failures are rare (~1 % of transitions): weight them so both classes count equally.
+    pos_weight = torch.tensor([(len(y) - positives) / positives])
+    loss = nn.BCEWithLogitsLoss(reduction="none", pos_weight=pos_weight)
+    x_std = Standardizer.fit(x)
+    res = train(lambda: mlp(x.shape[1], 1, config.hidden, config.layers, config.dropout),
+                x_std.apply(x), y, x_std.apply(xv), yv, config.train, torch_seed(seed), loss_fn=loss)
+    return FailureClassifier(fold(res.net, x_std, None), config), res
+
+
+def roc_auc(scores: np.ndarray, labels: np.ndarray) -> float:
+    """Area under the ROC curve (the Mann-Whitney statistic, ties counted half)."""
+    scores, labels = np.asarray(scores, float), np.asarray(labels, bool)
+    n_pos, n_neg = labels.sum(), (~labels).sum()
+    if n_pos == 0 or n_neg == 0:
+        return float("nan")
+    from scipy.stats import rankdata
+
+    ranks = rankdata(scores)
+    return float((ranks[labels].sum() - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg))

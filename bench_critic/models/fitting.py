@@ -1,0 +1,86 @@
+"""Fitting the scenario's models on episode subsets, cached by what determines them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from bench_critic.data.store import Dataset
+from bench_critic.hashing import config_hash
+from bench_critic.models.classifier import FailureClassifier, fit_classifier
+from bench_critic.models.config import ModelsConfig
+from bench_critic.models.evaluate import regular_transitions
+from bench_critic.models.transition import ModelFileError, TransitionModel, fit_transition
+from bench_critic.seeding import generator, stream
+
+VARIANTS = ("single", "ensemble")
+
+
+def train_val_split(episodes, val_fraction: float, seed: int, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """Hold out a seeded ``val_fraction`` of the training episodes for early stopping (at least one)."""
+    ids = np.asarray(sorted(episodes))
+    if len(ids) < 2:
+        raise ValueError(f"need at least 2 training episodes (one for early stopping), got {len(ids)}")
+    perm = generator(seed, f"val:{name}").permutation(ids)
+    n_val = min(len(ids) - 1, max(1, int(round(val_fraction * len(ids)))))
+    return np.sort(perm[n_val:]), np.sort(perm[:n_val])
+
+
+def model_key(data_key: str, episodes, what: dict, seed: int) -> str:
+    """Cache key of a model: the data, the exact episodes, the config, the seed and torch's release."""
+    return config_hash({"data": data_key, "episodes": [int(e) for e in np.asarray(episodes)],
+                        "model": what, "seed": seed, "torch": torch.__version__})
+
+
+def transition_model(dataset: Dataset, data_key: str, episodes, config: ModelsConfig, seed: int, variant: str,
+                     cache_root: str | Path | None, name: str = "model") -> TransitionModel:
+    """The transition model of ``variant`` ('single' or 'ensemble') trained on ``episodes``, cached."""
+    if variant not in VARIANTS:
+        raise ValueError(f"unknown transition variant {variant!r}; expected one of {', '.join(VARIANTS)}")
+    members = config.ensemble.members if variant == "ensemble" else 1
+    bootstrap = variant == "ensemble" and config.ensemble.bootstrap
+    what = {"kind": "transition", "variant": variant, "members": members, "bootstrap": bootstrap,
+            "config": config.transition.model_dump(mode="json"), "name": name}
+    key = model_key(data_key, episodes, what, seed)
+    directory = Path(cache_root) / "models" / key if cache_root else None
+    if directory is not None and (directory / "model.json").is_file():
+        try:
+            return TransitionModel.load(directory)
+        except ModelFileError:
+            pass  # corrupt: refit below and overwrite
+    train_eps, val_eps = train_val_split(episodes, config.transition.train.val_fraction, seed, name)
+    tr, va = regular_transitions(dataset.subset(train_eps)), regular_transitions(dataset.subset(val_eps))
+    seeds = [stream(seed, f"{name}:{variant}", m) for m in range(members)]
+    model, report = fit_transition(tr.xy(), tr.episodes, va.xy(), config.transition, seeds, bootstrap)
+    model.info = {"key": key, "variant": variant, "episodes": len(episodes), "transitions": len(tr.states),
+                  "fit": report.summary()}
+    if directory is not None:
+        model.save(directory)
+    return model
+
+
+def failure_classifier(dataset: Dataset, data_key: str, episodes, config: ModelsConfig, seed: int,
+                       cache_root: str | Path | None, name: str = "classifier") -> FailureClassifier:
+    """The failure classifier trained on all transitions of ``episodes`` (failures included), cached."""
+    what = {"kind": "classifier", "config": config.classifier.model_dump(mode="json"), "name": name}
+    key = model_key(data_key, episodes, what, seed)
+    directory = Path(cache_root) / "models" / key if cache_root else None
+    if directory is not None and (directory / "model.json").is_file():
+        try:
+            return FailureClassifier.load(directory)
+        except ModelFileError:
+            pass
+    train_eps, val_eps = train_val_split(episodes, config.classifier.train.val_fraction, seed, name)
+
+    def xy(eps):
+        d = dataset.subset(eps)
+        s, a, _ = d.arrays()
+        return s, a, d.table["fail_label"].to_numpy()
+
+    clf, res = fit_classifier(xy(train_eps), xy(val_eps), config.classifier, stream(seed, name))
+    clf.info = {"key": key, "episodes": len(episodes), "epochs": res.epochs, "seconds": round(res.seconds, 2)}
+    if directory is not None:
+        clf.save(directory)
+    return clf

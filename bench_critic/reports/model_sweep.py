@@ -1,0 +1,101 @@
+"""Report of the data-size study (paper Fig. 2a), rebuilt from the stored sweep table only."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from bench_critic.reports.intervals import mean_ci  # noqa: E402
+from bench_critic.tracking.atomic import atomic_write, atomic_write_text  # noqa: E402
+from bench_critic.tracking.rundir import read_manifest  # noqa: E402
+from bench_critic.tracking.tables import read_table, write_table  # noqa: E402
+
+
+def summarize(table: pd.DataFrame) -> pd.DataFrame:
+    """Mean and 95 % t interval over seeds per (fraction, metric) for the model rows."""
+    rows = []
+    model = table[table["predictor"] == "model"]
+    for (fraction, metric), g in model.groupby(["fraction", "metric"], sort=True):
+        mean, lo, hi, n = mean_ci(g["value"])
+        rows.append({"fraction": fraction, "metric": metric, "n_seeds": n, "mean": mean, "ci_low": lo,
+                     "ci_high": hi, "episodes": int(g["episodes"].median()),
+                     "transitions": int(g["transitions"].median())})
+    return pd.DataFrame(rows)
+
+
+def write_model_sweep_report(run_dir: str | Path) -> str:
+    """Write summary.csv/.parquet, fig2a.png and report.md into ``run_dir``; return the markdown."""
+    run_dir = Path(run_dir)
+    manifest = read_manifest(run_dir)
+    table = read_table(run_dir / "sweep")
+    summary = summarize(table)
+    write_table(summary, run_dir / "summary")
+    baselines = table[table["predictor"] != "model"]
+    metrics = [m for m in summary["metric"].unique() if m.startswith("rollout_rmse_mm_h")]
+    metrics = sorted(metrics, key=lambda m: int(m.rsplit("h", 1)[1]))
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.6), constrained_layout=True)
+    ax = axes[0]
+    for metric, label in (("one_step_rmse_position_mm", "position (mm)"), ("one_step_rmse_load_left_n",
+                                                                            "left load (N)")):
+        s = summary[summary["metric"] == metric]
+        ax.plot(100 * s["fraction"], s["mean"], "o-", label=f"model, {label}")
+        ax.fill_between(100 * s["fraction"], s["ci_low"], s["ci_high"], alpha=0.25)
+        for name, g in baselines[baselines["metric"] == metric].groupby("predictor"):
+            ax.axhline(g["value"].iloc[0], ls="--", lw=1, color="grey")
+            ax.annotate(f"{name}, {label}", (100 * summary["fraction"].min(), g["value"].iloc[0]), fontsize=7,
+                        va="bottom", color="grey")
+    ax.set_xscale("log")
+    ax.set_xlabel("% of H_model episodes used for training")
+    ax.set_ylabel("one-step RMSE on held-out episodes")
+    ax.set_title("one-step error vs data (mean, 95% CI over seeds)")
+    ax.legend(fontsize=8)
+    ax = axes[1]
+    for metric in metrics:
+        s = summary[summary["metric"] == metric]
+        ax.plot(100 * s["fraction"], s["mean"], "o-", label=f"horizon {metric.rsplit('h', 1)[1]} steps")
+        ax.fill_between(100 * s["fraction"], s["ci_low"], s["ci_high"], alpha=0.2)
+    ax.set_xscale("log")
+    ax.set_xlabel("% of H_model episodes used for training")
+    ax.set_ylabel("open-loop position RMSE (mm)")
+    ax.set_title("open-loop error vs data (paper Fig. 2a)")
+    ax.legend(fontsize=8)
+    atomic_write(run_dir / "fig2a.png", lambda p: fig.savefig(p, dpi=110, format="png"))
+    plt.close(fig)
+
+    def fmt(r):
+        return f"{r['mean']:.3f} [{r['ci_low']:.3f}, {r['ci_high']:.3f}]"
+
+    pivot_metrics = ["one_step_rmse_position_mm", "one_step_rmse_load_left_n", *metrics]
+    lines = [f"# Model data-size study: {manifest['scenario']} ({manifest['profile']} profile)", "",
+             f"Command: `{manifest['command']}`  ", f"Scenario hash `{manifest['hash']}`, seed {manifest['seed']}, "
+             f"commit `{manifest['git']['commit']}`{' (dirty)' if manifest['git']['dirty'] else ''}.", "",
+             "Mean and 95 % t interval over seeds (each seed: its own nested subset of episodes and its own "
+             "initialization); evaluated on the H_critic episodes, which no model trained on.", "",
+             "| % of H_model | episodes | transitions | " + " | ".join(pivot_metrics) + " |",
+             "| --- | --- | --- | " + " | ".join("---" for _ in pivot_metrics) + " |"]
+    for fraction, g in summary.groupby("fraction"):
+        by = {r["metric"]: r for _, r in g.iterrows()}
+        first = next(iter(by.values()))
+        cells = [fmt(by[m]) if m in by else "NA" for m in pivot_metrics]
+        head = f"| {100 * fraction:g} | {first['episodes']} | {first['transitions']} | "
+        lines.append(head + " | ".join(cells) + " |")
+    lines += ["", "Predictors that know no dynamics, on the same held-out transitions:", "",
+              "| predictor | one-step position RMSE (mm) | one-step left-load RMSE (N) |", "| --- | --- | --- |"]
+    for name, g in baselines.groupby("predictor"):
+        v = dict(zip(g["metric"], g["value"], strict=True))
+        lines.append(f"| {name} | {v['one_step_rmse_position_mm']:.3f} | {v['one_step_rmse_load_left_n']:.3f} |")
+    missing = int(table["value"].isna().sum())
+    n_seeds = int(summary["n_seeds"].min()) if len(summary) else 0
+    lines += ["", f"Rows without a value: {missing}. Seeds per fraction: {n_seeds}.", "",
+              "What this does not show: one network size and training recipe (not tuned per fraction); "
+              "RMSE is dominated by the hand's rare snap-through events; a few seeds only.", "",
+              "![Fig. 2a](fig2a.png)", ""]
+    md = "\n".join(lines)
+    atomic_write_text(run_dir / "report.md", md)
+    return md
