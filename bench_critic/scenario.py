@@ -17,8 +17,9 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import Field, ValidationError, model_validator
 
+from bench_critic.critics.config import CriticsConfig
 from bench_critic.data.config import DataConfig
-from bench_critic.experiments.config import KINDS, ModelSweepConfig
+from bench_critic.experiments.config import KINDS, STUDY_SECTIONS, CriticMapConfig, CriticSweepConfig, ModelSweepConfig
 from bench_critic.hand.config import HandConfig
 from bench_critic.hand.params import Strict
 from bench_critic.hashing import config_hash
@@ -70,16 +71,21 @@ class Scenario(Strict):
     hand: HandConfig = HandConfig()
     data: DataConfig = DataConfig()
     models: ModelsConfig = ModelsConfig()
+    critics: CriticsConfig = CriticsConfig()
     model_sweep: ModelSweepConfig | None = None
+    critic_sweep: CriticSweepConfig | None = None
+    critic_map: CriticMapConfig | None = None
     execution: ExecutionConfig = ExecutionConfig()
     profile: Literal["quick", "default", "paper"] = "default"
 
     @model_validator(mode="after")
     def _study_section_matches_kind(self) -> Scenario:
-        if self.kind == "model_data_sweep" and self.model_sweep is None:
-            raise ValueError("kind 'model_data_sweep' needs a model_sweep section")
-        if self.kind != "model_data_sweep" and self.model_sweep is not None:
-            raise ValueError(f"model_sweep is only read by kind 'model_data_sweep', not {self.kind!r}")
+        for kind, section in STUDY_SECTIONS.items():
+            present = getattr(self, section) is not None
+            if self.kind == kind and not present:
+                raise ValueError(f"kind {kind!r} needs a {section} section")
+            if self.kind != kind and present:
+                raise ValueError(f"{section} is only read by kind {kind!r}, not {self.kind!r}")
         return self
 
     def digest(self) -> str:

@@ -18,3 +18,29 @@ def quick_scenario():
 def tiny_scenario():
     """The shipped scenario shrunk to a few short episodes (the shipped file is what gets tested)."""
     return load_scenario(SCENARIOS / "horseshoe.yaml", "quick", overrides={"data": {"episodes": 4, "max_steps": 60}})
+
+
+@pytest.fixture(scope="session")
+def quick_data(quick_scenario, tmp_path_factory):
+    """The quick profile's dataset (collected once per session) with its key and episode split."""
+    from bench_critic.data.store import Collector, data_key, split_episodes
+    from bench_critic.executors import LocalExecutor
+
+    pool = LocalExecutor(2)
+    try:
+        ds = Collector(quick_scenario, tmp_path_factory.mktemp("quick-cache"), pool).collect()
+    finally:
+        pool.close()
+    model_eps, held_out = split_episodes(ds.episode_ids, quick_scenario.data.split.model_fraction,
+                                         quick_scenario.seed)
+    return ds, data_key(quick_scenario), model_eps, held_out
+
+
+@pytest.fixture(scope="session")
+def quick_model(quick_data, tmp_path_factory):
+    """The single transition model trained on the quick profile's H_model episodes."""
+    from bench_critic.models.config import ModelsConfig
+    from bench_critic.models.fitting import transition_model
+
+    ds, key, model_eps, _ = quick_data
+    return transition_model(ds, key, model_eps, ModelsConfig(), 0, "single", tmp_path_factory.mktemp("models"))

@@ -1,11 +1,12 @@
 import json
 
 import pandas as pd
-from conftest import SCENARIOS
-from test_cli_collect import bench_critic
 
 from bench_critic.reports.model_sweep import write_model_sweep_report
 from bench_critic.tracking.tables import read_table
+
+from conftest import SCENARIOS
+from test_cli_collect import bench_critic
 
 
 def test_model_sweep_quick_end_to_end_and_report_rebuild(tmp_path):
@@ -21,7 +22,9 @@ def test_model_sweep_quick_end_to_end_and_report_rebuild(tmp_path):
     # one row per (fraction, seed, metric): 2 fractions x 2 seeds x (5 one-step + 3 horizons)
     assert len(model) == 2 * 2 * 8
     assert not model["value"].isna().any()
-    assert set(table["predictor"]) == {"model", "zero-change", "constant-velocity"}
+    assert set(table["predictor"]) == {"model", "zero-change", "constant-velocity", "classifier"}
+    auc = table[(table["predictor"] == "classifier") & (table["metric"] == "auc")]["value"].item()
+    assert 0.5 < auc <= 1.0
     # more data -> more transitions; open-loop error grows with the horizon
     sizes = model.groupby("fraction")["transitions"].median()
     assert sizes[1.0] > sizes[0.25]
@@ -30,7 +33,7 @@ def test_model_sweep_quick_end_to_end_and_report_rebuild(tmp_path):
     assert (run / "fig2a.png").read_bytes()[:4] == b"\x89PNG"
     report = (run / "report.md").read_text()
     summary = pd.read_csv(run / "summary.csv")
-    assert "| 25 |" in report and "| 100 |" in report
+    assert "| 25 |" in report and "| 100 |" in report and "ROC AUC" in report
     # the report is rebuilt from the stored table alone, identically
     for name in ("report.md", "summary.csv", "fig2a.png"):
         (run / name).unlink()

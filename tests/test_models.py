@@ -2,8 +2,7 @@ import numpy as np
 import pytest
 import torch
 
-from bench_critic.data.store import Collector, data_key, split_episodes, take_fraction
-from bench_critic.executors import LocalExecutor
+from bench_critic.data.store import take_fraction
 from bench_critic.models.classifier import FailureClassifier, roc_auc
 from bench_critic.models.evaluate import (
     baseline_predictions,
@@ -19,20 +18,13 @@ from bench_critic.seeding import generator
 
 
 @pytest.fixture(scope="module")
-def data(quick_scenario, tmp_path_factory):
-    pool = LocalExecutor(2)
-    try:
-        ds = Collector(quick_scenario, tmp_path_factory.mktemp("cache"), pool).collect()
-    finally:
-        pool.close()
-    model_eps, held_out = split_episodes(ds.episode_ids, quick_scenario.data.split.model_fraction, quick_scenario.seed)
-    return ds, data_key(quick_scenario), model_eps, held_out
+def data(quick_data):
+    return quick_data
 
 
 @pytest.fixture(scope="module")
-def single(data, quick_scenario, tmp_path_factory):
-    ds, key, model_eps, _ = data
-    return transition_model(ds, key, model_eps, _models(quick_scenario), 0, "single", tmp_path_factory.mktemp("m"))
+def single(quick_model):
+    return quick_model
 
 
 def _models(sc):

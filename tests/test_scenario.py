@@ -3,9 +3,10 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import SCENARIOS
 
 from bench_critic.scenario import PROFILES, ScenarioError, load_scenario
+
+from conftest import SCENARIOS
 
 SHIPPED = sorted(p for p in SCENARIOS.glob("*.yaml"))
 

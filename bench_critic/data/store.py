@@ -203,6 +203,7 @@ class Collector:
         transitions = sum(len(t) for t in tables.values())
         if self.progress:
             self.progress(len(tables), self.n_episodes, transitions)
+        started = provenance()  # the code as it was when the simulation started
         start = time.perf_counter()
         tasks = [EpisodeTask(self.scenario.hand, self.scenario.data, self.scenario.seed, i) for i in missing]
         run = 0
@@ -217,7 +218,7 @@ class Collector:
         seconds = time.perf_counter() - start
         self.stats = {"episodes_run": len(missing), "transitions_run": run, "seconds": seconds}
         self._arcs()
-        return self._consolidate(tables)
+        return self._consolidate(tables, started)
 
     def _arcs(self) -> pd.DataFrame:
         path = self.dir / "arcs.parquet"
@@ -234,7 +235,7 @@ class Collector:
         """The quasi-static arcs of this scenario's hand (computed once, then cached)."""
         return self._arcs()
 
-    def _consolidate(self, tables: dict[int, pd.DataFrame]) -> Dataset:
+    def _consolidate(self, tables: dict[int, pd.DataFrame], started: dict) -> Dataset:
         table = pd.concat([tables[i] for i in range(self.n_episodes)], ignore_index=True)
         table_path, meta_path = self.dataset_paths()
         _write_table(table_path, table, {})
@@ -250,7 +251,7 @@ class Collector:
             "data": self.scenario.data.model_dump(mode="json"),
             "sha256": sha256_file(table_path),
             "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-            "provenance": provenance(),
+            "provenance": started,
         }
         atomic_write_json(meta_path, meta)  # last: marks the dataset complete
         return Dataset(table, meta)

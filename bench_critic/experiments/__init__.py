@@ -29,7 +29,34 @@ def _model_sweep_kind() -> Kind:
     return Kind(model_sweep.run, write_model_sweep_report)
 
 
-REGISTRY: dict[str, Callable[[], Kind]] = {"collect": _collect_kind, "model_data_sweep": _model_sweep_kind}
+def _critic_sweep_kind() -> Kind:
+    from bench_critic.experiments import critic_sweep
+    from bench_critic.reports.critics import write_critic_sweep_report
+
+    return Kind(critic_sweep.run, write_critic_sweep_report)
+
+
+def _action_changes_kind() -> Kind:
+    from bench_critic.experiments import action_changes
+    from bench_critic.reports.critics import write_action_changes_report
+
+    return Kind(action_changes.run, write_action_changes_report)
+
+
+def _critic_map_kind() -> Kind:
+    from bench_critic.experiments import critic_map
+    from bench_critic.reports.critics import write_critic_map_report
+
+    return Kind(critic_map.run, write_critic_map_report)
+
+
+REGISTRY: dict[str, Callable[[], Kind]] = {
+    "collect": _collect_kind,
+    "model_data_sweep": _model_sweep_kind,
+    "critic_data_sweep": _critic_sweep_kind,
+    "action_changes": _action_changes_kind,
+    "critic_map": _critic_map_kind,
+}
 
 
 def get_kind(name: str) -> Kind:

@@ -9,7 +9,9 @@ from pydantic import Field, field_validator
 from bench_critic.hand.params import Strict
 
 # Every kind `bench-critic run` knows; each has one module in this package (see REGISTRY there).
-KINDS = Literal["collect", "model_data_sweep"]
+KINDS = Literal["collect", "model_data_sweep", "critic_data_sweep", "action_changes", "critic_map"]
+# The scenario section each study kind reads (and only it may have).
+STUDY_SECTIONS = {"model_data_sweep": "model_sweep", "critic_data_sweep": "critic_sweep", "critic_map": "critic_map"}
 
 
 class ModelSweepConfig(Strict):
@@ -26,3 +28,41 @@ class ModelSweepConfig(Strict):
         if not v or sorted(set(v)) != list(v):
             raise ValueError("must be a non-empty, strictly increasing list")
         return v
+
+
+class CriticSweepConfig(Strict):
+    """The critic data-size study (paper Fig. 3): fit critics on fractions of their training episodes."""
+
+    fractions: list[Annotated[float, Field(gt=0, le=1)]] = [0.05, 0.1, 0.2, 0.4, 0.6, 0.8, 1.0]
+    seeds: Annotated[int, Field(ge=1)] = 3
+    critics: list[str] = ["CRITIC", "H-CRITIC", "EXACT-GP"]
+    # The calibration table covers these (at the full fraction, first seed).
+    calibration: list[str] = ["CRITIC", "H-CRITIC", "EXACT-GP", "ENSEMBLE", "MC-DROPOUT"]
+
+    @field_validator("fractions")
+    @classmethod
+    def _sorted(cls, v: list) -> list:
+        return ModelSweepConfig._sorted_unique(v)
+
+    @field_validator("critics", "calibration")
+    @classmethod
+    def _known(cls, v: list[str]) -> list[str]:
+        from bench_critic.critics.config import CRITIC_NAMES
+
+        unknown = [c for c in v if c not in CRITIC_NAMES]
+        if unknown:
+            raise ValueError(f"unknown critic {unknown[0]!r}; expected one of {', '.join(CRITIC_NAMES)}")
+        return v
+
+
+class CriticMapConfig(Strict):
+    """Heatmaps of a critic's predicted error over the x-y workspace (paper Fig. 5)."""
+
+    critic: str = "H-CRITIC"
+    cell_mm: Annotated[float, Field(gt=0)] = 2.0
+    min_visits: Annotated[int, Field(ge=1)] = 3
+
+    @field_validator("critic")
+    @classmethod
+    def _known(cls, v: str) -> str:
+        return CriticSweepConfig._known([v])[0]

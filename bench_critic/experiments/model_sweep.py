@@ -16,6 +16,7 @@ import pandas as pd
 
 from bench_critic.data.store import Collector, Dataset, data_key, split_episodes, take_fraction
 from bench_critic.executors import Executor
+from bench_critic.models.classifier import roc_auc
 from bench_critic.models.evaluate import (
     baseline_predictions,
     one_step_rmse,
@@ -23,7 +24,7 @@ from bench_critic.models.evaluate import (
     rollout_position_rmse,
     rollout_windows,
 )
-from bench_critic.models.fitting import transition_model
+from bench_critic.models.fitting import failure_classifier, transition_model
 from bench_critic.scenario import Scenario
 from bench_critic.seeding import generator
 from bench_critic.tracking.rundir import RunDir
@@ -98,6 +99,23 @@ def baseline_rows(sc: Scenario, held_out: Dataset) -> list[tuple]:
     return rows
 
 
+def classifier_rows(sc: Scenario, cache_root: str) -> list[tuple]:
+    """The failure classifier trained on all of H_model, scored on H_critic: AUC, recall, precision."""
+    dataset, model_eps, critic_eps = _datasets(sc, cache_root)
+    clf = failure_classifier(dataset, data_key(sc), model_eps, sc.models, sc.seed, cache_root)
+    held_out = dataset.subset(critic_eps)
+    s, a, _ = held_out.arrays()
+    labels = held_out.table["fail_label"].to_numpy()
+    prob = clf.prob(s, a)
+    flagged = prob > sc.models.classifier.threshold
+    recall = float(flagged[labels].mean()) if labels.any() else float("nan")
+    precision = float(labels[flagged].mean()) if flagged.any() else float("nan")
+    metrics = [("auc", roc_auc(prob, labels)), ("recall_at_threshold", recall),
+               ("precision_at_threshold", precision), ("flagged_fraction", float(flagged.mean())),
+               ("failure_fraction", float(labels.mean()))]
+    return [("classifier", 1.0, 0, len(model_eps), len(dataset.subset(model_eps).table), m, v) for m, v in metrics]
+
+
 def run(sc: Scenario, run_dir: RunDir, cache_root: str | Path, executor: Executor, progress=None) -> pd.DataFrame:
     """Collect (or load) the data, run every cell, write ``sweep.parquet`` / ``sweep.csv`` and the report."""
     from bench_critic.reports.model_sweep import write_model_sweep_report
@@ -114,6 +132,8 @@ def run(sc: Scenario, run_dir: RunDir, cache_root: str | Path, executor: Executo
             rows += cell_rows
             if progress:
                 progress(i + 1, len(cells), 0)
+    with run_dir.stage("classifier"):
+        rows += classifier_rows(sc, str(cache_root))
     table = pd.DataFrame(rows, columns=COLUMNS)
     from bench_critic.tracking.tables import write_table
 

@@ -35,7 +35,8 @@ def write_model_sweep_report(run_dir: str | Path) -> str:
     table = read_table(run_dir / "sweep")
     summary = summarize(table)
     write_table(summary, run_dir / "summary")
-    baselines = table[table["predictor"] != "model"]
+    baselines = table[~table["predictor"].isin(["model", "classifier"])]
+    classifier = table[table["predictor"] == "classifier"]
     metrics = [m for m in summary["metric"].unique() if m.startswith("rollout_rmse_mm_h")]
     metrics = sorted(metrics, key=lambda m: int(m.rsplit("h", 1)[1]))
 
@@ -90,6 +91,13 @@ def write_model_sweep_report(run_dir: str | Path) -> str:
     for name, g in baselines.groupby("predictor"):
         v = dict(zip(g["metric"], g["value"], strict=True))
         lines.append(f"| {name} | {v['one_step_rmse_position_mm']:.3f} | {v['one_step_rmse_load_left_n']:.3f} |")
+    if len(classifier):
+        v = dict(zip(classifier["metric"], classifier["value"], strict=True))
+        lines += ["", f"Failure classifier (trained on all {int(classifier['episodes'].iloc[0])} H_model episodes, "
+                  f"scored on the H_critic transitions, threshold as in the scenario): ROC AUC {v['auc']:.3f}, "
+                  f"recall of failures {v['recall_at_threshold']:.3f}, precision {v['precision_at_threshold']:.3f}, "
+                  f"flagged {100 * v['flagged_fraction']:.2f} % of transitions "
+                  f"(failures are {100 * v['failure_fraction']:.2f} %)."]
     missing = int(table["value"].isna().sum())
     n_seeds = int(summary["n_seeds"].min()) if len(summary) else 0
     lines += ["", f"Rows without a value: {missing}. Seeds per fraction: {n_seeds}.", "",

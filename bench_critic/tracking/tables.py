@@ -9,12 +9,14 @@ import pandas as pd
 from bench_critic.tracking.atomic import atomic_write
 
 
-def write_table(table: pd.DataFrame, stem: str | Path) -> tuple[Path, Path]:
-    """Write ``<stem>.parquet`` and ``<stem>.csv`` atomically."""
+def write_table(table: pd.DataFrame, stem: str | Path, csv: bool = True) -> tuple[Path, Path | None]:
+    """Write ``<stem>.parquet`` and (unless ``csv`` is false: large per-sample tables) ``<stem>.csv``."""
     stem = Path(stem)
     parquet = atomic_write(stem.with_suffix(".parquet"), lambda p: table.to_parquet(p, index=False))
-    csv = atomic_write(stem.with_suffix(".csv"), lambda p: table.to_csv(p, index=False, float_format="%.6g"))
-    return parquet, csv
+    if not csv:
+        return parquet, None
+    out = atomic_write(stem.with_suffix(".csv"), lambda p: table.to_csv(p, index=False, float_format="%.6g"))
+    return parquet, out
 
 
 def read_table(stem: str | Path) -> pd.DataFrame:

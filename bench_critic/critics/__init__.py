@@ -1,0 +1,1 @@
+"""Critics: predicted error of the transition model's open-loop rollouts."""

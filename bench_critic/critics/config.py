@@ -1,0 +1,37 @@
+"""The ``critics`` section of a scenario: Algorithm 1's sampling and the critics' settings."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from pydantic import Field, model_validator
+
+from bench_critic.hand.params import Strict
+
+PositiveInt = Annotated[int, Field(gt=0)]
+
+# The critic variants, as scenarios and tables spell them (critics/registry.py builds each one).
+CRITIC_NAMES = ("CRITIC", "H-CRITIC", "EXACT-GP", "ENSEMBLE", "MC-DROPOUT")
+
+
+class CriticsConfig(Strict):
+    """How critic data are drawn from H_critic and how each critic is fitted."""
+
+    # Algorithm 1: n in [m_l, m_h] steps of future, n_h past actions (the paper's 40).
+    n_range: tuple[PositiveInt, PositiveInt] = (1, 20)
+    n_history: Annotated[int, Field(ge=0)] = 40
+    samples: PositiveInt = 20_000
+    # Fraction of the H_critic episodes the critics may use (the rest is their held-out test set).
+    data_fraction: Annotated[float, Field(gt=0, le=1)] = 1.0
+    test_fraction: Annotated[float, Field(gt=0, lt=1)] = 0.2
+    # Local GP: neighbours per query, and the subsample its kernel hyperparameters are fitted on.
+    k: Annotated[int, Field(ge=2)] = 20
+    hyper_subsample: Annotated[int, Field(ge=50)] = 1000
+    # Exact GP: the training subsample (O(n^3); see README for the measured limit).
+    exact_gp_points: Annotated[int, Field(ge=50)] = 2000
+
+    @model_validator(mode="after")
+    def _ordered(self) -> CriticsConfig:
+        if self.n_range[0] > self.n_range[1]:
+            raise ValueError(f"n_range must be (low, high) with low <= high, got {self.n_range}")
+        return self

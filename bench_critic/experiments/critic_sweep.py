@@ -1,0 +1,97 @@
+"""The critic data-size study (paper Fig. 3) and the calibration table of every critic.
+
+Cells (fraction, seed): fit the study's critics on the Algorithm 1 samples of a nested, seeded
+fraction of the critics' training episodes; score them on samples of held-out H_critic episodes:
+mean |e - e_hat| against each critic's own target (Fig. 3), and, against the rollout error every
+critic is meant to foresee (the future error), the mean absolute error and Spearman's rank
+correlation. The cell (1.0, seed 0) also scores the calibration critics, baselines included.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy.stats import spearmanr
+
+from bench_critic.critics.registry import CriticContext, make_critic
+from bench_critic.critics.setup import prepare
+from bench_critic.data.store import data_key, take_fraction
+from bench_critic.executors import Executor
+from bench_critic.models.fitting import transition_model
+from bench_critic.scenario import Scenario
+from bench_critic.tracking.rundir import RunDir
+from bench_critic.tracking.tables import write_table
+
+COLUMNS = ["critic", "fraction", "seed", "train_samples", "metric", "value"]
+
+
+@dataclass(frozen=True)
+class Cell:
+    scenario: Scenario
+    cache_root: str
+    fraction: float
+    seed: int
+    critics: tuple[str, ...]
+
+
+def score(critic, test) -> list[tuple[str, float]]:
+    """Errors and rank agreement of a critic's predictions on held-out samples."""
+    predicted = critic.predict(test.queries(critic.with_history))
+    own = test.targets(critic.with_history)
+    future = test.error_future
+    return [("mae_own_target", float(np.mean(np.abs(predicted - own)))),
+            ("mae_future", float(np.mean(np.abs(predicted - future)))),
+            ("spearman_future", float(spearmanr(predicted, future).statistic)),
+            ("spearman_own_target", float(spearmanr(predicted, own).statistic)),
+            ("mean_predicted", float(np.mean(predicted))), ("mean_actual_future", float(np.mean(future)))]
+
+
+def run_cell(cell: Cell) -> list[tuple]:
+    import torch
+
+    torch.set_num_threads(1)
+    sc = cell.scenario
+    setup = prepare(sc, cell.cache_root)
+    episodes = take_fraction(setup.train_episodes, cell.fraction, sc.seed, f"critic_sweep:{cell.seed}")
+    keep = np.isin(setup.train.episode, episodes)
+    train = setup.train.subset(np.flatnonzero(keep))
+
+    def ensemble():
+        return transition_model(setup.dataset, data_key(sc), setup.model_episodes, sc.models, sc.seed, "ensemble",
+                                cell.cache_root)
+
+    ctx = CriticContext(train, sc.critics, sc.seed + 1000 * cell.seed, setup.model, ensemble,
+                        sc.models.mc_dropout.passes)
+    rows = []
+    for name in cell.critics:
+        critic = make_critic(name, ctx)
+        rows += [(name, cell.fraction, cell.seed, int(keep.sum()), m, v) for m, v in score(critic, setup.test)]
+    return rows
+
+
+def run(sc: Scenario, run_dir: RunDir, cache_root: str | Path, executor: Executor, progress=None) -> pd.DataFrame:
+    from bench_critic.reports.critics import write_critic_sweep_report
+
+    cfg = sc.critic_sweep
+    with run_dir.stage("prepare"):
+        setup = prepare(sc, cache_root, executor, progress)
+    run_dir.record(cache_keys=setup.keys, critic_samples={"train": len(setup.train), "test": len(setup.test)})
+    cells = []
+    for f in cfg.fractions:
+        for s in range(cfg.seeds):
+            names = tuple(dict.fromkeys([*cfg.critics, *(cfg.calibration if (f == 1.0 and s == 0) else [])]))
+            cells.append(Cell(sc, str(cache_root), f, s, names))
+    rows = []
+    with run_dir.stage("fit_and_score"):
+        for i, cell_rows in enumerate(executor.map(run_cell, cells)):
+            rows += cell_rows
+            if progress:
+                progress(i + 1, len(cells), 0)
+    table = pd.DataFrame(rows, columns=COLUMNS)
+    write_table(table, run_dir.path / "critic_sweep")
+    with run_dir.stage("report"):
+        write_critic_sweep_report(run_dir.path)
+    return table

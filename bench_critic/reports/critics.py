@@ -1,0 +1,192 @@
+"""Reports of the critic studies (paper Figs. 2b, 3 and 5), rebuilt from their stored tables only."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from bench_critic.reports.intervals import mean_ci  # noqa: E402
+from bench_critic.tracking.atomic import atomic_write, atomic_write_text  # noqa: E402
+from bench_critic.tracking.rundir import read_manifest  # noqa: E402
+from bench_critic.tracking.tables import read_table, write_table  # noqa: E402
+
+
+def _header(manifest: dict, title: str) -> list[str]:
+    git = manifest.get("git", {})
+    return [f"# {title}: {manifest['scenario']} ({manifest['profile']} profile)", "",
+            f"Command: `{manifest['command']}`  ",
+            f"Scenario hash `{manifest['hash']}`, seed {manifest['seed']}, commit `{git.get('commit')}`"
+            f"{' (dirty)' if git.get('dirty') else ''}.", ""]
+
+
+def _save_fig(fig, path: Path) -> None:
+    atomic_write(path, lambda p: fig.savefig(p, dpi=110, format="png"))
+    plt.close(fig)
+
+
+def write_critic_sweep_report(run_dir: str | Path) -> str:
+    """Fig. 3 (critic error vs its data) and the calibration table of every critic."""
+    run_dir = Path(run_dir)
+    manifest = read_manifest(run_dir)
+    table = read_table(run_dir / "critic_sweep")
+    study = manifest["resolved"]["critic_sweep"]
+    rows = []
+    for (critic, fraction, metric), g in table.groupby(["critic", "fraction", "metric"]):
+        mean, lo, hi, n = mean_ci(g["value"])
+        rows.append({"critic": critic, "fraction": fraction, "metric": metric, "n_seeds": n, "mean": mean,
+                     "ci_low": lo, "ci_high": hi, "train_samples": int(g["train_samples"].median())})
+    summary = pd.DataFrame(rows)
+    write_table(summary, run_dir / "summary")
+
+    fig, ax = plt.subplots(figsize=(7, 4.6), constrained_layout=True)
+    for critic in study["critics"]:
+        s = summary[(summary["critic"] == critic) & (summary["metric"] == "mae_own_target")]
+        ax.plot(100 * s["fraction"], s["mean"], "o-", label=critic)
+        ax.fill_between(100 * s["fraction"], s["ci_low"], s["ci_high"], alpha=0.2)
+    ax.set_xlabel("% of the critics' training episodes used")
+    ax.set_ylabel("mean |e - e_hat| on held-out samples (mm)")
+    ax.set_title("critic prediction error vs its data (paper Fig. 3)")
+    ax.legend()
+    _save_fig(fig, run_dir / "fig3.png")
+
+    calib = table[(table["fraction"] == 1.0) & (table["seed"] == 0)]
+    cal = calib.pivot_table(index="critic", columns="metric", values="value").reindex(study["calibration"])
+    write_table(cal.reset_index(), run_dir / "calibration")
+    lines = _header(manifest, "Critic data-size study and calibration")
+    lines += ["Fig. 3: each critic's mean absolute error against its own target (CRITIC: the future rollout "
+              "error; H-CRITIC and EXACT-GP: future + history error) on samples of held-out H_critic "
+              "episodes, mean and 95 % t interval over seeds.", "",
+              "| % of critic episodes | samples | " + " | ".join(study["critics"]) + " |",
+              "| --- | --- | " + " | ".join("---" for _ in study["critics"]) + " |"]
+    for fraction, g in summary[summary["metric"] == "mae_own_target"].groupby("fraction"):
+        by = {r["critic"]: r for _, r in g.iterrows()}
+        cells = [f"{by[c]['mean']:.3f} [{by[c]['ci_low']:.3f}, {by[c]['ci_high']:.3f}]" if c in by else "NA"
+                 for c in study["critics"]]
+        lines.append(f"| {100 * fraction:g} | {int(g['train_samples'].median())} | " + " | ".join(cells) + " |")
+    lines += ["", "Calibration (all critic data, seed 0): how well each critic's prediction foresees the model's "
+              "actual future rollout error on the held-out samples (Spearman rank correlation, mean absolute "
+              "error in mm), and the same against its own training target. The self-uncertainty baselines "
+              "(ENSEMBLE, MC-DROPOUT) predict a spread, not an error: their rank correlation is the fair "
+              "comparison.", "",
+              "| critic | Spearman (future error) | MAE (future error, mm) | Spearman (own target) | "
+              "MAE (own target, mm) | mean predicted (mm) |", "| --- | --- | --- | --- | --- | --- |"]
+    for critic, r in cal.iterrows():
+        if r.isna().all():
+            lines.append(f"| {critic} | NA | NA | NA | NA | NA |")
+            continue
+        lines.append(f"| {critic} | {r['spearman_future']:.3f} | {r['mae_future']:.3f} | "
+                     f"{r['spearman_own_target']:.3f} | {r['mae_own_target']:.3f} | {r['mean_predicted']:.3f} |")
+    actual = calib[calib["metric"] == "mean_actual_future"]["value"]
+    lines += ["", f"Mean actual future error of the held-out samples: {actual.mean():.3f} mm. "
+              f"Rows without a value: {int(table['value'].isna().sum())}. "
+              f"Seeds per fraction: {int(summary[summary['critic'].isin(study['critics'])]['n_seeds'].min())}.", "",
+              "What this does not show: K, the kernel and the hyperparameter subsample were not tuned per "
+              "fraction; one transition model; the critics' value for planning is the planner's to show.", "",
+              "![Fig. 3](fig3.png)", ""]
+    md = "\n".join(lines)
+    atomic_write_text(run_dir / "report.md", md)
+    return md
+
+
+def write_action_changes_report(run_dir: str | Path) -> str:
+    """Fig. 2b: the model's error against the number of action changes along the segments."""
+    from bench_critic.experiments.action_changes import changes_summary
+
+    run_dir = Path(run_dir)
+    manifest = read_manifest(run_dir)
+    table = read_table(run_dir / "samples")
+    summary = changes_summary(table)
+    write_table(summary, run_dir / "summary")
+    fig, ax = plt.subplots(figsize=(7, 4.6), constrained_layout=True)
+    for segment, label in (("future", "future segment (n steps)"), ("history", "past segment (n_h steps)")):
+        s = summary[(summary["segment"] == segment) & (summary["n"] >= 20)]
+        ax.errorbar(s["changes"], s["mean_error_mm"], yerr=[s["mean_error_mm"] - s["ci_low"],
+                                                            s["ci_high"] - s["mean_error_mm"]],
+                    fmt="o-", capsize=3, label=label)
+    ax.set_xlabel("number of action changes in the segment")
+    ax.set_ylabel("model open-loop position RMSE (mm)")
+    ax.set_title("model error vs action changes (paper Fig. 2b)")
+    ax.legend()
+    _save_fig(fig, run_dir / "fig2b.png")
+    lines = _header(manifest, "Model error vs action changes")
+    lines += [f"{len(table)} Algorithm 1 samples; mean open-loop position RMSE per number of action changes "
+              "(95 % t interval; counts with fewer than 20 samples are left out of the figure).", "",
+              "| segment | changes | samples | mean error (mm) | 95 % CI | mean n |",
+              "| --- | --- | --- | --- | --- | --- |"]
+    for _, r in summary.iterrows():
+        lines.append(f"| {r['segment']} | {r['changes']} | {r['n']} | {r['mean_error_mm']:.3f} | "
+                     f"[{r['ci_low']:.3f}, {r['ci_high']:.3f}] | {r['mean_steps']:.1f} |")
+    lines += ["", "What this does not show: more changes go with longer segments in the future case (n is "
+              "drawn per sample), so part of the trend is length; the 'mean n' column shows how much.", "",
+              "![Fig. 2b](fig2b.png)", ""]
+    md = "\n".join(lines)
+    atomic_write_text(run_dir / "report.md", md)
+    return md
+
+
+def _binned(t: pd.DataFrame, column: str, cell: float, min_samples: int):
+    """Mean of ``column`` per x-y cell with at least ``min_samples`` samples: (x edges, y edges, grid)."""
+    ix = np.floor(t["x_mm"] / cell).astype(int)
+    iy = np.floor(t["y_mm"] / cell).astype(int)
+    g = t.assign(ix=ix, iy=iy).groupby(["ix", "iy"])[column].agg(["mean", "size"]).reset_index()
+    g = g[g["size"] >= min_samples]
+    return g
+
+
+def write_critic_map_report(run_dir: str | Path) -> str:
+    """Fig. 5: actual and predicted error over the workspace for four action directions."""
+    run_dir = Path(run_dir)
+    manifest = read_manifest(run_dir)
+    table = read_table(run_dir / "critic_map")
+    cfg = manifest["resolved"]["critic_map"]
+    cell, min_n = cfg["cell_mm"], cfg["min_visits"]
+    directions = ("up", "down", "left", "right")
+    ix_all = np.floor(table["x_mm"] / cell).astype(int)
+    iy_all = np.floor(table["y_mm"] / cell).astype(int)
+    x0, y0 = int(ix_all.min()), int(iy_all.min())
+    shape = (int(iy_all.max()) - y0 + 1, int(ix_all.max()) - x0 + 1)
+    extent = (x0 * cell, (x0 + shape[1]) * cell, y0 * cell, (y0 + shape[0]) * cell)
+    vmax = float(np.nanpercentile(table[["actual_error_mm", "predicted_error_mm"]].to_numpy(), 95))
+    fig, axes = plt.subplots(2, 4, figsize=(16, 7.5), constrained_layout=True, sharex=True, sharey=True)
+    stats = []
+    for col, direction in enumerate(directions):
+        t = table[table["direction"] == direction]
+        for row, column in enumerate(("actual_error_mm", "predicted_error_mm")):
+            g = _binned(t, column, cell, min_n)
+            grid = np.full(shape, np.nan)
+            grid[g["iy"] - y0, g["ix"] - x0] = g["mean"]
+            ax = axes[row, col]
+            im = ax.imshow(grid, origin="lower", extent=extent, cmap="magma", vmin=0, vmax=vmax, aspect="equal")
+            ax.set_title(f"{'actual' if row == 0 else 'predicted'}, moving {direction} ({len(t)} samples)",
+                         fontsize=9)
+            ax.set_xlabel("x (mm)")
+            ax.set_ylabel("y (mm)")
+        # inside vs margin: samples nearer the workspace's centre of mass than the median distance
+        centre = table[["x_mm", "y_mm"]].mean().to_numpy()
+        dist = np.hypot(t["x_mm"] - centre[0], t["y_mm"] - centre[1])
+        inner = dist <= np.median(np.hypot(table["x_mm"] - centre[0], table["y_mm"] - centre[1]))
+        actual, predicted = t["actual_error_mm"], t["predicted_error_mm"]
+        stats.append((direction, len(t), actual[inner].mean(), actual[~inner].mean(), predicted[inner].mean(),
+                      predicted[~inner].mean()))
+    fig.colorbar(im, ax=axes, label=f"{cfg['critic']} target / prediction (mm)")
+    _save_fig(fig, run_dir / "fig5.png")
+    lines = _header(manifest, "Critic map")
+    lines += [f"Held-out Algorithm 1 samples binned by the direction of their action and by {cell} mm cells "
+              f"(cells with at least {min_n} samples shown): the model's actual error ({cfg['critic']}'s "
+              "target) and the critic's prediction.", "",
+              "| direction | samples | actual, inner half (mm) | actual, outer half (mm) | predicted, inner "
+              "(mm) | predicted, outer (mm) |", "| --- | --- | --- | --- | --- | --- |"]
+    for direction, n, ai, ao, pi, po in stats:
+        lines.append(f"| {direction} | {n} | {ai:.3f} | {ao:.3f} | {pi:.3f} | {po:.3f} |")
+    lines += ["", "Inner / outer half: samples nearer / farther from the workspace's centre than the median. "
+              "The paper found low error inside the workspace and high on its margins.", "",
+              "![Fig. 5](fig5.png)", ""]
+    md = "\n".join(lines)
+    atomic_write_text(run_dir / "report.md", md)
+    return md

@@ -1,0 +1,36 @@
+# Paper Fig. 3: critic prediction error against the fraction of critic data, and the calibration
+# table of every critic (baselines included).
+name: critic_data_sweep
+description: Critic error vs critic-data fraction (paper Fig. 3) and calibration of every critic.
+kind: critic_data_sweep
+extends: parts/hand.yaml
+seed: 1
+data:
+  episodes: 800
+  max_steps: 1000
+critics:
+  samples: 20000
+critic_sweep:
+  fractions: [0.05, 0.1, 0.2, 0.4, 0.6, 0.8, 1.0]
+  seeds: 3
+profiles:
+  quick:
+    data:
+      episodes: 64
+      max_steps: 400
+    critics:
+      samples: 1500
+      hyper_subsample: 300
+      exact_gp_points: 300
+    models:
+      ensemble: {members: 3}
+      mc_dropout: {passes: 8}
+    critic_sweep:
+      fractions: [0.3, 1.0]
+      seeds: 2
+  paper:
+    data:
+      episodes: 5200
+      max_steps: 4000
+    critics:
+      samples: 100000

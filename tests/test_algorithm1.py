@@ -1,0 +1,58 @@
+import numpy as np
+import pytest
+
+from bench_critic.critics.algorithm1 import generate, make_queries, reference_sample
+
+
+@pytest.fixture(scope="module")
+def samples(quick_data, quick_model):
+    ds, _, _, held_out = quick_data
+    return generate(quick_model, ds.subset(held_out), 400, (1, 20), 40, np.random.default_rng(0))
+
+
+def test_targets_equal_a_slow_reference(quick_data, quick_model, samples):
+    ds, _, _, held_out = quick_data
+    critic = ds.subset(held_out)
+    for i in range(0, 400, 20):
+        fut, hist = reference_sample(quick_model, critic, int(samples.episode[i]), int(samples.start[i]),
+                                     int(samples.steps[i]), 40)
+        assert samples.error_future[i] == pytest.approx(fut, abs=1e-3)
+        assert samples.error_history[i] == pytest.approx(hist, abs=1e-3)
+
+
+def test_queries_carry_state_action_steps_and_history(quick_data, samples):
+    ds, _, _, held_out = quick_data
+    y7, y87 = samples.queries(False), samples.queries(True)
+    assert y7.shape == (400, 7) and y87.shape == (400, 87)
+    assert np.array_equal(y87[:, :7], y7)
+    assert np.all((samples.steps >= 1) & (samples.steps <= 20))
+    # the recorded state and action at (episode, j) are the query's first six entries
+    table = ds.subset(held_out).table
+    for i in (0, 7, 99):
+        row = table[(table["episode"] == samples.episode[i]) & (table["step"] == samples.start[i])].iloc[0]
+        assert np.allclose(y7[i, :4], row[["x_mm", "y_mm", "load_left_n", "load_right_n"]].to_numpy(float))
+        assert np.allclose(y7[i, 4:6], row[["u_left", "u_right"]].to_numpy(float))
+    # zero padding at the episode start: j < n_h leaves the first n_h - j history slots empty
+    early = np.flatnonzero(samples.start < 40)
+    assert len(early) > 0
+    for i in early[:10]:
+        pad = 40 - samples.start[i]
+        assert np.all(samples.history[i, :pad] == 0)
+    assert np.all(samples.error_history[samples.start == 0] < 1e-4)  # no history: nothing to get wrong
+
+
+def test_targets_combine_future_and_history_for_h_critic(samples):
+    assert np.allclose(samples.targets(True), samples.error_future + samples.error_history)
+    assert np.array_equal(samples.targets(False), samples.error_future)
+    assert np.all(samples.error_future >= 0) and np.all(np.isfinite(samples.error_future))
+
+
+def test_longer_horizons_have_larger_errors_on_average(samples):
+    short = samples.error_future[samples.steps <= 5].mean()
+    long = samples.error_future[samples.steps >= 15].mean()
+    assert long > 1.5 * short
+
+
+def test_make_queries_shapes():
+    q = make_queries(np.zeros((3, 4)), np.zeros((3, 2)), [1, 2, 3], np.ones((3, 40, 2)))
+    assert q.shape == (3, 87) and np.array_equal(q[:, 6], [1, 2, 3])

@@ -1,0 +1,92 @@
+import json
+
+import numpy as np
+import pytest
+from scipy.stats import spearmanr
+
+from bench_critic.critics.algorithm1 import generate
+from bench_critic.critics.config import CriticsConfig
+from bench_critic.critics.registry import CRITICS, CriticContext, make_critic
+from bench_critic.tracking.tables import read_table
+
+from conftest import SCENARIOS
+from test_cli_collect import bench_critic
+
+CFG = CriticsConfig(samples=1500, hyper_subsample=300, exact_gp_points=300, k=20)
+
+
+@pytest.fixture(scope="module")
+def split_samples(quick_data, quick_model):
+    ds, _, _, held_out = quick_data
+    train_eps, test_eps = held_out[: int(0.75 * len(held_out))], held_out[int(0.75 * len(held_out)):]
+    train = generate(quick_model, ds.subset(train_eps), 1500, (1, 20), 40, np.random.default_rng(1))
+    test = generate(quick_model, ds.subset(test_eps), 400, (1, 20), 40, np.random.default_rng(2))
+    return train, test
+
+
+@pytest.fixture(scope="module")
+def context(split_samples, quick_model):
+    def no_ensemble():
+        raise AssertionError("not needed here")
+
+    return CriticContext(split_samples[0], CFG, 0, quick_model, no_ensemble, 6)
+
+
+@pytest.fixture(scope="module")
+def h_critic(context):
+    return make_critic("H-CRITIC", context)
+
+
+def test_h_critic_predictions_track_the_actual_error_on_held_out_samples(h_critic, context, split_samples):
+    _, test = split_samples
+    predicted = h_critic.predict(test.queries(True))
+    rho = spearmanr(predicted, test.targets(True)).statistic
+    assert rho > 0.2
+    # CRITIC (7-D) ranks its own target too
+    critic = make_critic("CRITIC", context)
+    assert spearmanr(critic.predict(test.queries(False)), test.targets(False)).statistic > 0.2
+
+
+def test_predicted_error_grows_with_the_number_of_steps(context, split_samples):
+    critic = make_critic("CRITIC", context)
+    _, test = split_samples
+    short, long = test.queries(False).copy(), test.queries(False).copy()
+    short[:, 6], long[:, 6] = 2, 18
+    assert critic.predict(long).mean() > critic.predict(short).mean()
+
+
+def test_mc_dropout_baseline_spread_is_positive_and_seeded(context, split_samples):
+    critic = make_critic("MC-DROPOUT", context)
+    q = split_samples[1].queries(False)[:50]
+    a, b = critic.predict(q), critic.predict(q)
+    assert np.all(a > 0) and np.array_equal(a, b)
+
+
+def test_bad_queries_are_refused(h_critic):
+    with pytest.raises(ValueError, match="wrong dimension"):
+        h_critic.predict(np.zeros((2, 7)))
+    bad = np.zeros((2, 87))
+    bad[0, 3] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        h_critic.predict(bad)
+
+
+def test_unknown_critic_names_the_valid_ones(context):
+    with pytest.raises(ValueError, match="expected one of CRITIC, H-CRITIC"):
+        make_critic("H_CRITIC", context)
+    assert set(CRITICS) == {"CRITIC", "H-CRITIC", "EXACT-GP", "ENSEMBLE", "MC-DROPOUT"}
+
+
+def test_critic_sweep_quick_end_to_end(tmp_path):
+    res = bench_critic("run", str(SCENARIOS / "critic_data_sweep.yaml"), "--profile", "quick", "--workers", "2",
+                       "--no-progress", "--cache-dir", "cache", "--out", "run", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    table = read_table(tmp_path / "run" / "critic_sweep")
+    # 2 fractions x 2 seeds x 3 study critics + the 2 baselines in the calibration cell, 6 metrics each
+    assert len(table) == (2 * 2 * 3 + 2) * 6
+    assert not table["value"].isna().any()
+    calibration = read_table(tmp_path / "run" / "calibration")
+    assert list(calibration["critic"]) == ["CRITIC", "H-CRITIC", "EXACT-GP", "ENSEMBLE", "MC-DROPOUT"]
+    manifest = json.loads((tmp_path / "run" / "manifest.json").read_text())
+    assert manifest["status"] == "complete" and manifest["critic_samples"] == {"train": 1500, "test": 375}
+    assert (tmp_path / "run" / "fig3.png").read_bytes()[:4] == b"\x89PNG"
