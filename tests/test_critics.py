@@ -82,9 +82,12 @@ def test_critic_sweep_quick_end_to_end(tmp_path):
                        "--no-progress", "--cache-dir", "cache", "--out", "run", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     table = read_table(tmp_path / "run" / "critic_sweep")
-    # 2 fractions x 2 seeds x 3 study critics + the 2 baselines in the calibration cell, 6 metrics each
-    assert len(table) == (2 * 2 * 3 + 2) * 6
+    # 2 fractions x 2 seeds x 3 study critics + the 2 baselines in the calibration cell, 6 metrics each,
+    # and the K sweep of the two local-GP critics (3 metrics per K)
+    ks = len(json.loads((tmp_path / "run" / "manifest.json").read_text())["resolved"]["critic_sweep"]["k_values"])
+    assert len(table) == (2 * 2 * 3 + 2) * 6 + 2 * ks * 3
     assert not table["value"].isna().any()
+    assert "| H-CRITIC | 3 |" in (tmp_path / "run" / "report.md").read_text()
     calibration = read_table(tmp_path / "run" / "calibration")
     assert list(calibration["critic"]) == ["CRITIC", "H-CRITIC", "EXACT-GP", "ENSEMBLE", "MC-DROPOUT"]
     manifest = json.loads((tmp_path / "run" / "manifest.json").read_text())

@@ -38,6 +38,8 @@ class CriticSweepConfig(Strict):
     critics: list[str] = ["CRITIC", "H-CRITIC", "EXACT-GP"]
     # The calibration table covers these (at the full fraction, first seed).
     calibration: list[str] = ["CRITIC", "H-CRITIC", "EXACT-GP", "ENSEMBLE", "MC-DROPOUT"]
+    # Neighbour counts K tried for the local-GP critics in that cell (the authors tried 100, 5, 2, 3).
+    k_values: list[Annotated[int, Field(ge=2)]] = [3, 5, 10, 20, 50, 100]
 
     @field_validator("fractions")
     @classmethod

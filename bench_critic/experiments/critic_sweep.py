@@ -16,7 +16,8 @@ import numpy as np
 import pandas as pd
 from scipy.stats import spearmanr
 
-from bench_critic.critics.registry import CriticContext, make_critic
+from bench_critic.critics.gp import LocalGP
+from bench_critic.critics.registry import CriticContext, GPCritic, make_critic
 from bench_critic.critics.setup import prepare
 from bench_critic.data.store import data_key, take_fraction
 from bench_critic.executors import Executor
@@ -35,6 +36,7 @@ class Cell:
     fraction: float
     seed: int
     critics: tuple[str, ...]
+    k_sweep: bool = False
 
 
 def score(critic, test) -> list[tuple[str, float]]:
@@ -69,6 +71,22 @@ def run_cell(cell: Cell) -> list[tuple]:
     for name in cell.critics:
         critic = make_critic(name, ctx)
         rows += [(name, cell.fraction, cell.seed, int(keep.sum()), m, v) for m, v in score(critic, setup.test)]
+        if cell.k_sweep and isinstance(getattr(critic, "gp", None), LocalGP):
+            rows += _k_sweep(name, critic, train, setup.test, cell)
+    return rows
+
+
+def _k_sweep(name: str, critic, train, test, cell: Cell) -> list[tuple]:
+    """The same local GP (same hyperparameters) with each K of the study."""
+    x, e = train.queries(critic.with_history), train.targets(critic.with_history)
+    rows = []
+    for k in cell.scenario.critic_sweep.k_values:
+        if k > len(x):
+            continue
+        gp = LocalGP(x, e, k, critic.gp.hyper, critic.gp.scaler)
+        for metric, value in score(GPCritic(gp, critic.with_history), test):
+            if metric in ("mae_own_target", "spearman_own_target", "spearman_future"):
+                rows.append((name, cell.fraction, cell.seed, len(x), f"k{k}:{metric}", value))
     return rows
 
 
@@ -82,8 +100,9 @@ def run(sc: Scenario, run_dir: RunDir, cache_root: str | Path, executor: Executo
     cells = []
     for f in cfg.fractions:
         for s in range(cfg.seeds):
-            names = tuple(dict.fromkeys([*cfg.critics, *(cfg.calibration if (f == 1.0 and s == 0) else [])]))
-            cells.append(Cell(sc, str(cache_root), f, s, names))
+            full = f == 1.0 and s == 0
+            names = tuple(dict.fromkeys([*cfg.critics, *(cfg.calibration if full else [])]))
+            cells.append(Cell(sc, str(cache_root), f, s, names, k_sweep=full))
     rows = []
     with run_dir.stage("fit_and_score"):
         for i, cell_rows in enumerate(executor.map(run_cell, cells)):

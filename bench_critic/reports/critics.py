@@ -36,6 +36,8 @@ def write_critic_sweep_report(run_dir: str | Path) -> str:
     manifest = read_manifest(run_dir)
     table = read_table(run_dir / "critic_sweep")
     study = manifest["resolved"]["critic_sweep"]
+    k_rows = table[table["metric"].str.startswith("k") & table["metric"].str.contains(":")]
+    table = table.drop(k_rows.index)
     rows = []
     for (critic, fraction, metric), g in table.groupby(["critic", "fraction", "metric"]):
         mean, lo, hi, n = mean_ci(g["value"])
@@ -82,6 +84,18 @@ def write_critic_sweep_report(run_dir: str | Path) -> str:
             continue
         lines.append(f"| {critic} | {r['spearman_future']:.3f} | {r['mae_future']:.3f} | "
                      f"{r['spearman_own_target']:.3f} | {r['mae_own_target']:.3f} | {r['mean_predicted']:.3f} |")
+    if len(k_rows):
+        k_rows = k_rows.assign(k=k_rows["metric"].str.split(":").str[0].str[1:].astype(int),
+                               what=k_rows["metric"].str.split(":").str[1])
+        kt = k_rows.pivot_table(index=["critic", "k"], columns="what", values="value").reset_index()
+        write_table(kt, run_dir / "k_sweep")
+        lines += ["", "Neighbours per query (K) for the local-GP critics, same hyperparameters, all critic data, "
+                  "seed 0 (the authors tried 100, 5 and 2 and ended at 3):", "",
+                  "| critic | K | MAE own target (mm) | Spearman own target | Spearman future error |",
+                  "| --- | --- | --- | --- | --- |"]
+        for _, r in kt.iterrows():
+            lines.append(f"| {r['critic']} | {int(r['k'])} | {r['mae_own_target']:.3f} | "
+                         f"{r['spearman_own_target']:.3f} | {r['spearman_future']:.3f} |")
     actual = calib[calib["metric"] == "mean_actual_future"]["value"]
     lines += ["", f"Mean actual future error of the held-out samples: {actual.mean():.3f} mm. "
               f"Rows without a value: {int(table['value'].isna().sum())}. "
