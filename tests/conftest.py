@@ -1,6 +1,7 @@
 from pathlib import Path
 
 import pytest
+import torch
 
 from bench_critic.scenario import load_scenario
 
@@ -44,3 +45,13 @@ def quick_model(quick_data, tmp_path_factory):
 
     ds, key, model_eps, _ = quick_data
     return transition_model(ds, key, model_eps, ModelsConfig(), 0, "single", tmp_path_factory.mktemp("models"))
+
+
+@pytest.fixture(scope="module")
+def one_torch_thread():
+    """Run a module with one torch thread (small GPs and benchmarks), restoring the setting after."""
+    # Small GPs are dominated by thread start-up; on a shared 2-core machine two threads are far slower than one.
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)

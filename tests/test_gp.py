@@ -13,14 +13,7 @@ from bench_critic.critics.gp import (
     reference_local_gp_predict,
 )
 
-
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    # Small GPs are dominated by thread start-up; on a shared 2-core machine two threads are far slower than one.
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 def _error(x):

@@ -4,22 +4,15 @@ import time
 
 import numpy as np
 import pytest
-import torch
 
 from bench_critic.critics.gp import GPHyper, InputScaler, LocalGP, reference_local_gp_predict
 
-pytestmark = pytest.mark.benchmark
 K = 20
 REFERENCE_QUERIES = 5
 _CACHE: dict = {}
 
 
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = [pytest.mark.benchmark, pytest.mark.usefixtures("one_torch_thread")]
 
 
 def _setup(dim, n):

@@ -11,15 +11,7 @@ from bench_critic.models.nets import Standardizer, fold, mlp
 from bench_critic.models.train import train
 from bench_critic.models.transition import TransitionModel
 
-pytestmark = pytest.mark.benchmark
-
-
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = [pytest.mark.benchmark, pytest.mark.usefixtures("one_torch_thread")]
 
 
 def _model():
@@ -52,7 +44,7 @@ def test_predict_throughput_vs_bare_forward(benchmark, batch):
             model.predict(states, actions)
 
     benchmark.pedantic(predict, rounds=20, iterations=1, warmup_rounds=2)
-    ours = benchmark.stats.stats.median / inner
+    ours = _median_time(predict, 20) / inner  # measured here too, so the ratio holds with --benchmark-disable
     x = torch.from_numpy(np.concatenate([states, actions], axis=1).astype(np.float32))
     net = model.nets[0]
 
