@@ -10,9 +10,12 @@ data:
   max_steps: 1000
 critics:
   samples: 20000
+# Sized for this 2-core machine: the first default (7 fractions x 3 seeds) ran over 40 minutes
+# without finishing; 4 fractions x 2 seeds is what a default run affords here (the paper profile is
+# the place for more).
 critic_sweep:
-  fractions: [0.05, 0.1, 0.2, 0.4, 0.6, 0.8, 1.0]
-  seeds: 3
+  fractions: [0.1, 0.25, 0.5, 1.0]
+  seeds: 2
 profiles:
   quick:
     data:
@@ -34,3 +37,6 @@ profiles:
       max_steps: 4000
     critics:
       samples: 100000
+    critic_sweep:
+      fractions: [0.05, 0.1, 0.2, 0.4, 0.6, 0.8, 1.0]
+      seeds: 3
