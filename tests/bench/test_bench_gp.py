@@ -71,3 +71,29 @@ def test_local_gp_queries_per_second(benchmark, batch, dim, n):
     print(f"\nD={dim:>2} N={n:>7,} K={K} batch {batch:>4} ({gp.neighbour_index:>6}): LocalGP {1 / ours:>9,.0f} q/s, "
           f"reference {1 / ref:>6.1f} q/s, speedup x{ref / ours:,.0f} (index built in {s['build_s']:.2f} s, "
           f"float64 rechecks {rechecks:.3f})")
+
+
+@pytest.mark.parametrize("n_max", [500, 1000, 2000, 4000])
+def test_exact_gp_fit_seconds_by_subsample_size(benchmark, n_max):
+    """How the exact GP's cost grows with its subsample (O(n^3) Cholesky per marginal-likelihood step)."""
+    from bench_critic.critics.gp import ExactGPCritic
+
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(n_max, 87))
+    e = np.abs(np.sin(x[:, :7].sum(axis=1))) + 0.1 * rng.random(n_max)
+    times = []
+
+    def fit():
+        t = time.perf_counter()
+        critic = ExactGPCritic(x, e, n_max, seed=0, iters=20)
+        times.append(time.perf_counter() - t)
+        return critic
+
+    critic = benchmark.pedantic(fit, rounds=1, iterations=1)
+    t = time.perf_counter()
+    critic.predict(x[:1024])
+    predict_s = time.perf_counter() - t
+    per_iter = times[-1] / 20
+    benchmark.extra_info.update(n=n_max, seconds_per_adam_step=round(per_iter, 3), predict_1024_s=round(predict_s, 3))
+    print(f"\nexact GP, {n_max} points, 87-D: {per_iter:.3f} s per marginal-likelihood step "
+          f"({100 * per_iter:.0f} s for the default 100 steps), predict 1024 queries {predict_s:.2f} s")
