@@ -27,8 +27,10 @@ class CriticsConfig(Strict):
     # Local GP: neighbours per query, and the subsample its kernel hyperparameters are fitted on.
     k: Annotated[int, Field(ge=2)] = 20
     hyper_subsample: Annotated[int, Field(ge=50)] = 1000
-    # Exact GP: the training subsample (O(n^3); see README for the measured limit).
-    exact_gp_points: Annotated[int, Field(ge=50)] = 2000
+    # Exact GP: the training subsample. Measured on 2 cores, 87-D, one thread (tests/bench/test_bench_gp.py):
+    # one marginal-likelihood step costs 0.14 s at 500 points, 0.32 s at 1,000, 2.3 s at 2,000 and 16.5 s at
+    # 4,000 -- a 100-step fit takes 32 s at 1,000 but 4 minutes at 2,000, in every cell of a sweep.
+    exact_gp_points: Annotated[int, Field(ge=50)] = 1000
 
     @model_validator(mode="after")
     def _ordered(self) -> CriticsConfig:
