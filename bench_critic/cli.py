@@ -128,6 +128,18 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_work_options(p: argparse.ArgumentParser, out_help: str) -> None:
+    """The options of the commands that do a scenario's work (collect, run)."""
+    p.add_argument("scenario", metavar="SCENARIO")
+    p.add_argument("--profile", choices=PROFILES, default="default")
+    p.add_argument("--workers", type=int, default=None, help="worker processes (default: the scenario's)")
+    p.add_argument("--executor", choices=("local", "ray"), default=None)
+    p.add_argument("--cache-dir", type=Path, default=DEFAULT_CACHE)
+    p.add_argument("--out", default=None, help=out_help)
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--command-line", default=None, help=argparse.SUPPRESS)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="bench-critic", description=__doc__)
     sub = parser.add_subparsers(dest="cmd", required=True)
@@ -136,24 +148,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--profile", choices=PROFILES, default=None, help="check one profile (default: every defined one)")
     p.set_defaults(func=_cmd_validate)
     p = sub.add_parser("collect", help="collect (or load from the cache) the scenario's random-action data")
-    p.add_argument("scenario", metavar="SCENARIO")
-    p.add_argument("--profile", choices=PROFILES, default="default")
-    p.add_argument("--workers", type=int, default=None, help="worker processes (default: the scenario's)")
-    p.add_argument("--executor", choices=("local", "ray"), default=None)
-    p.add_argument("--cache-dir", type=Path, default=DEFAULT_CACHE)
-    p.add_argument("--out", default=None, help="report directory (default runs/collect/<name>-<profile>)")
-    p.add_argument("--no-progress", action="store_true")
-    p.add_argument("--command-line", default=None, help=argparse.SUPPRESS)
+    _add_work_options(p, "report directory (default runs/collect/<name>-<profile>)")
     p.set_defaults(func=_cmd_collect)
     p = sub.add_parser("run", help="run every stage the scenario needs into a run directory")
-    p.add_argument("scenario", metavar="SCENARIO")
-    p.add_argument("--profile", choices=PROFILES, default="default")
-    p.add_argument("--workers", type=int, default=None, help="worker processes (default: the scenario's)")
-    p.add_argument("--executor", choices=("local", "ray"), default=None)
-    p.add_argument("--cache-dir", type=Path, default=DEFAULT_CACHE)
-    p.add_argument("--out", default=None, help="run directory (default runs/<name>/<UTC time>-<hash>)")
-    p.add_argument("--no-progress", action="store_true")
-    p.add_argument("--command-line", default=None, help=argparse.SUPPRESS)
+    _add_work_options(p, "run directory (default runs/<name>/<UTC time>-<hash>)")
     p.set_defaults(func=_cmd_run)
     p = sub.add_parser("report", help="rebuild the reports of finished runs from their stored tables")
     p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")

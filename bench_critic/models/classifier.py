@@ -13,15 +13,14 @@ from bench_critic.models.config import ClassifierConfig
 from bench_critic.models.nets import Standardizer, fold, mlp
 from bench_critic.models.train import TrainResult, train
 from bench_critic.models.transition import (
-    META,
     WEIGHTS,
     ModelFileError,
     _read_meta,
     _read_weights,
     check_batch,
+    save_weights,
     torch_seed,
 )
-from bench_critic.tracking.atomic import atomic_write, atomic_write_json, sha256_file
 
 
 class FailureClassifier:
@@ -42,10 +41,8 @@ class FailureClassifier:
     def save(self, directory: str | Path) -> Path:
         directory = Path(directory)
         state = {k: v.detach().clone() for k, v in self.net.state_dict().items()}
-        atomic_write(directory / WEIGHTS, lambda p: torch.save(state, p))
-        atomic_write_json(directory / META, {"kind": "classifier", "config": self.config.model_dump(mode="json"),
-                                             "sha256": sha256_file(directory / WEIGHTS), "info": self.info})
-        return directory
+        return save_weights(directory, state, {"kind": "classifier", "config": self.config.model_dump(mode="json"),
+                                               "info": self.info})
 
     @classmethod
     def load(cls, directory: str | Path) -> FailureClassifier:

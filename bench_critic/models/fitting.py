@@ -34,6 +34,19 @@ def model_key(data_key: str, episodes, what: dict, seed: int) -> str:
                         "model": what, "seed": seed, "torch": torch.__version__})
 
 
+def _cached(cache_root: str | Path | None, key: str, load):
+    """(the model's cache directory or None, the loaded model or None if absent or corrupt)."""
+    if not cache_root:
+        return None, None
+    directory = Path(cache_root) / "models" / key
+    if (directory / "model.json").is_file():
+        try:
+            return directory, load(directory)
+        except ModelFileError:
+            pass  # corrupt: the caller refits and overwrites
+    return directory, None
+
+
 def transition_model(dataset: Dataset, data_key: str, episodes, config: ModelsConfig, seed: int, variant: str,
                      cache_root: str | Path | None, name: str = "model") -> TransitionModel:
     """The transition model of ``variant`` ('single' or 'ensemble') trained on ``episodes``, cached."""
@@ -44,12 +57,9 @@ def transition_model(dataset: Dataset, data_key: str, episodes, config: ModelsCo
     what = {"kind": "transition", "variant": variant, "members": members, "bootstrap": bootstrap,
             "config": config.transition.model_dump(mode="json"), "name": name}
     key = model_key(data_key, episodes, what, seed)
-    directory = Path(cache_root) / "models" / key if cache_root else None
-    if directory is not None and (directory / "model.json").is_file():
-        try:
-            return TransitionModel.load(directory)
-        except ModelFileError:
-            pass  # corrupt: refit below and overwrite
+    directory, cached = _cached(cache_root, key, TransitionModel.load)
+    if cached is not None:
+        return cached
     train_eps, val_eps = train_val_split(episodes, config.transition.train.val_fraction, seed, name)
     tr, va = regular_transitions(dataset.subset(train_eps)), regular_transitions(dataset.subset(val_eps))
     seeds = [stream(seed, f"{name}:{variant}", m) for m in range(members)]
@@ -66,12 +76,9 @@ def failure_classifier(dataset: Dataset, data_key: str, episodes, config: Models
     """The failure classifier trained on all transitions of ``episodes`` (failures included), cached."""
     what = {"kind": "classifier", "config": config.classifier.model_dump(mode="json"), "name": name}
     key = model_key(data_key, episodes, what, seed)
-    directory = Path(cache_root) / "models" / key if cache_root else None
-    if directory is not None and (directory / "model.json").is_file():
-        try:
-            return FailureClassifier.load(directory)
-        except ModelFileError:
-            pass
+    directory, cached = _cached(cache_root, key, FailureClassifier.load)
+    if cached is not None:
+        return cached
     train_eps, val_eps = train_val_split(episodes, config.classifier.train.val_fraction, seed, name)
 
     def xy(eps):

@@ -157,11 +157,8 @@ class TransitionModel:
         directory = Path(directory)
         state = {f"m{m}.{k}": v.detach().clone() for m, net in enumerate(self.nets)
                  for k, v in net.state_dict().items()}
-        atomic_write(directory / WEIGHTS, lambda p: torch.save(state, p))
-        atomic_write_json(directory / META, {"kind": "transition", "members": len(self.nets),
-                                             "config": self.config.model_dump(mode="json"),
-                                             "sha256": sha256_file(directory / WEIGHTS), "info": self.info})
-        return directory
+        return save_weights(directory, state, {"kind": "transition", "members": len(self.nets),
+                                               "config": self.config.model_dump(mode="json"), "info": self.info})
 
     @classmethod
     def load(cls, directory: str | Path) -> TransitionModel:
@@ -181,6 +178,13 @@ class TransitionModel:
                                      f"{err}") from None
             nets.append(net)
         return cls(nets, config, meta.get("info", {}))
+
+
+def save_weights(directory: Path, state: dict[str, torch.Tensor], meta: dict) -> Path:
+    """Write ``weights.pt`` (tensors only), then ``model.json`` (``meta`` plus the weights' sha256)."""
+    atomic_write(directory / WEIGHTS, lambda p: torch.save(state, p))
+    atomic_write_json(directory / META, {**meta, "sha256": sha256_file(directory / WEIGHTS)})
+    return directory
 
 
 def _read_meta(directory: Path, kind: str) -> dict:
