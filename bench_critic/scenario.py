@@ -24,6 +24,7 @@ from bench_critic.hand.config import HandConfig
 from bench_critic.hand.params import Strict
 from bench_critic.hashing import config_hash
 from bench_critic.models.config import ModelsConfig
+from bench_critic.planning.config import PlanningConfig
 
 PROFILES = ("quick", "default", "paper")
 
@@ -75,6 +76,7 @@ class Scenario(Strict):
     model_sweep: ModelSweepConfig | None = None
     critic_sweep: CriticSweepConfig | None = None
     critic_map: CriticMapConfig | None = None
+    planning: PlanningConfig | None = None
     execution: ExecutionConfig = ExecutionConfig()
     profile: Literal["quick", "default", "paper"] = "default"
 

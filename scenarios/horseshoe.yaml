@@ -1,17 +1,53 @@
-# The paper's Fig. 4 benchmark: a goal inside a horseshoe obstacle. Until the planner and runner
-# exist this file holds the hand and data sections that every stage downstream is built on.
+# The paper's Fig. 4 benchmark: the goal hidden inside a horseshoe obstacle, little clearance to enter
+# it. Every variant plans from the same grasp with the same model, classifier and seeds; each plan is
+# rolled out 10 times on the hand.
 name: horseshoe
 description: Goal region inside a horseshoe obstacle (paper Fig. 4).
+kind: planning
 extends: parts/hand.yaml
 seed: 1
 data:
   episodes: 800
   max_steps: 1000
+planning:
+  variants: [STANDARD, CRITIC, H-CRITIC, EXACT-GP, ENSEMBLE, MC-DROPOUT]
+  seeds: 5
+  rollouts: 10
+  # Our hand's workspace is about 32 x 18 mm (results/collect/horseshoe-default/workspace.png), smaller
+  # than the authors' Gazebo hand's: the goal (planned to 2.5 mm, reached within 4 mm -- the authors
+  # used 5.5 and 8 mm) sits inside a 2 mm thick horseshoe whose 80-degree mouth faces the middle of the
+  # workspace, so the straight line from the grasp is blocked and the path must turn into the mouth.
+  goals:
+    - center: [6.0, -71.0]
+      radius: 2.5
+      success_radius: 4.0
+      obstacles:
+        - horseshoe: {center: [6.0, -71.0], inner_radius: 4.0, outer_radius: 6.0, opening_deg: 80,
+                      direction_deg: 150}
+  workspace: {cell_mm: 1.0, min_visits: 20}
+  clearance_mm: 0.5
+  failure_threshold: 0.5
+  planner:
+    iterations: 4000
 profiles:
   quick:
     data:
       episodes: 64
       max_steps: 400
+    critics:
+      samples: 1500
+      hyper_subsample: 300
+      exact_gp_points: 300
+    models:
+      ensemble: {members: 3}
+      mc_dropout: {passes: 8}
+    planning:
+      variants: [STANDARD, CRITIC, H-CRITIC]
+      seeds: 2
+      rollouts: 5
+      workspace: {cell_mm: 2.0, min_visits: 3}
+      planner:
+        iterations: 1500
   paper:
     # The paper's simulated data: 1,631,225 transitions over 719 episodes (2,269 steps each on
     # average). Our hand's random episodes end sooner (~320 steps at the default cap), so this profile
@@ -19,3 +55,9 @@ profiles:
     data:
       episodes: 5200
       max_steps: 4000
+    critics:
+      samples: 100000
+    planning:
+      seeds: 10
+      planner:
+        iterations: 20000

@@ -22,14 +22,20 @@ def tiny_scenario():
 
 
 @pytest.fixture(scope="session")
-def quick_data(quick_scenario, tmp_path_factory):
+def quick_cache(tmp_path_factory):
+    """The artifact cache the quick profile's data are collected into once per session."""
+    return tmp_path_factory.mktemp("quick-cache")
+
+
+@pytest.fixture(scope="session")
+def quick_data(quick_scenario, quick_cache):
     """The quick profile's dataset (collected once per session) with its key and episode split."""
     from bench_critic.data.store import Collector, data_key, split_episodes
     from bench_critic.executors import LocalExecutor
 
     pool = LocalExecutor(2)
     try:
-        ds = Collector(quick_scenario, tmp_path_factory.mktemp("quick-cache"), pool).collect()
+        ds = Collector(quick_scenario, quick_cache, pool).collect()
     finally:
         pool.close()
     model_eps, held_out = split_episodes(ds.episode_ids, quick_scenario.data.split.model_fraction,

@@ -39,6 +39,9 @@ def test_hash_ignores_execution_settings(tmp_path):
     assert a.digest() == b.digest()
 
 
+PLAN = "name: x\nkind: planning\nplanning:\n  goals: [{center: [0, -70], obstacles: []}]\n"
+
+
 @pytest.mark.parametrize("text, field, expected", [
     ("name: x\nhand:\n  variaton: {enabled: true}\n", "hand.variaton", "unknown field"),
     ("name: x\ndata:\n  episodes: forty\n", "data.episodes", "valid integer"),
@@ -47,6 +50,13 @@ def test_hash_ignores_execution_settings(tmp_path):
     ("name: x\ndata:\n  policy: {hold_steps: [30, 5]}\n", "data.policy", "low <= high"),
     ("description: no name\n", "name", "Field required"),
     ("name: x\nexecution: {executor: slurm}\n", "execution.executor", "'local' or 'ray'"),
+    ("name: x\nkind: planning\n", "(top level)", "needs a planning section"),
+    (PLAN + "  variants: [STANDARD, Q-CRITIC]\n", "planning", "unknown variant 'Q-CRITIC'"),
+    (PLAN + "  seeds: -1\n", "planning.seeds", "greater than 0"),
+    (PLAN.replace("[]", "[{circle: {center: [1, -70], radius: 3}}]"), "planning.goals.0", "inside obstacles[0]"),
+    (PLAN.replace("[]", "[{cirle: {center: [1, -70], radius: 3}}]"), "planning.goals.0.obstacles.0.cirle",
+     "unknown field"),
+    (PLAN + "  planner: {duration: [8, 2]}\n", "planning.planner", "low <= high"),
 ])
 def test_bad_fields_name_the_file_the_field_and_the_expectation(tmp_path, text, field, expected):
     path = write(tmp_path, text)

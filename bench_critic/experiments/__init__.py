@@ -50,12 +50,19 @@ def _critic_map_kind() -> Kind:
     return Kind(critic_map.run, write_critic_map_report)
 
 
+def _planning_kind() -> Kind:
+    from bench_critic.experiments import planning
+
+    return Kind(planning.run, planning.report)
+
+
 REGISTRY: dict[str, Callable[[], Kind]] = {
     "collect": _collect_kind,
     "model_data_sweep": _model_sweep_kind,
     "critic_data_sweep": _critic_sweep_kind,
     "action_changes": _action_changes_kind,
     "critic_map": _critic_map_kind,
+    "planning": _planning_kind,
 }
 
 

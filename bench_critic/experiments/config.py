@@ -9,9 +9,10 @@ from pydantic import Field, field_validator
 from bench_critic.hand.params import Strict
 
 # Every kind `bench-critic run` knows; each has one module in this package (see REGISTRY there).
-KINDS = Literal["collect", "model_data_sweep", "critic_data_sweep", "action_changes", "critic_map"]
+KINDS = Literal["collect", "model_data_sweep", "critic_data_sweep", "action_changes", "critic_map", "planning"]
 # The scenario section each study kind reads (and only it may have).
-STUDY_SECTIONS = {"model_data_sweep": "model_sweep", "critic_data_sweep": "critic_sweep", "critic_map": "critic_map"}
+STUDY_SECTIONS = {"model_data_sweep": "model_sweep", "critic_data_sweep": "critic_sweep", "critic_map": "critic_map",
+                  "planning": "planning"}
 
 
 class ModelSweepConfig(Strict):

@@ -1,4 +1,4 @@
-"""Interval estimates for reports: t intervals of means over seeds, Wilson intervals of rates."""
+"""Interval estimates for reports: t intervals of means over seeds, Wilson intervals of rates, bootstrap."""
 
 from __future__ import annotations
 
@@ -6,14 +6,76 @@ import numpy as np
 from scipy import stats
 
 
+def _too_few(v: np.ndarray) -> tuple[float, float, float, int] | None:
+    """(mean, NaN, NaN, n) when fewer than two values leave no interval to estimate, else None."""
+    if len(v) >= 2:
+        return None
+    return (float(v.mean()) if len(v) else float("nan")), float("nan"), float("nan"), len(v)
+
+
 def mean_ci(values, level: float = 0.95) -> tuple[float, float, float, int]:
     """(mean, low, high, n) with a Student-t interval; the interval is NaN for n < 2."""
     v = np.asarray([x for x in values if np.isfinite(x)], dtype=float)
-    n = len(v)
-    if n == 0:
-        return float("nan"), float("nan"), float("nan"), 0
-    mean = float(v.mean())
-    if n < 2:
-        return mean, float("nan"), float("nan"), n
+    if (few := _too_few(v)) is not None:
+        return few
+    n, mean = len(v), float(v.mean())
     half = float(stats.t.ppf(0.5 + level / 2, n - 1) * v.std(ddof=1) / np.sqrt(n))
     return mean, mean - half, mean + half, n
+
+
+def wilson_ci(successes: int, n: int, level: float = 0.95) -> tuple[float, float, float]:
+    """(rate, low, high) of ``successes`` out of ``n`` with the Wilson score interval; NaNs when n == 0.
+
+    The interval treats the ``n`` trials as independent; for rollouts of a few plans see ``bootstrap_mean_ci``
+    with ``clusters``.
+    """
+    successes, n = int(successes), int(n)
+    if n < 0 or not 0 <= successes <= max(n, 0):
+        raise ValueError(f"wilson_ci: need 0 <= successes <= n, got {successes} of {n}")
+    if n == 0:
+        return float("nan"), float("nan"), float("nan")
+    z = float(stats.norm.ppf(0.5 + level / 2))
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    low = 0.0 if successes == 0 else max(0.0, float(centre - half))  # exact at the edges, not 1 - 1e-16
+    high = 1.0 if successes == n else min(1.0, float(centre + half))
+    return p, low, high
+
+
+def bootstrap_mean_ci(values, level: float = 0.95, resamples: int = 2000, seed: int = 0,
+                      clusters=None) -> tuple[float, float, float, int]:
+    """(mean, low, high, n): percentile bootstrap interval of the mean, seeded with ``default_rng(seed)``.
+
+    Non-finite values are dropped (``n`` counts the finite ones); the interval is NaN for n < 2. With
+    ``clusters`` (one label per value) whole clusters are resampled with replacement and the statistic is
+    the mean of all values in the resampled clusters -- the interval to use for correlated values such as
+    the rollouts of one plan; it is NaN when fewer than two clusters hold a finite value.
+    """
+    v = np.asarray(values, dtype=float).ravel()
+    keep = np.isfinite(v)
+    if clusters is not None:
+        labels = np.asarray(clusters, dtype=object).ravel()
+        if len(labels) != len(v):
+            raise ValueError(f"bootstrap_mean_ci: {len(labels)} cluster labels for {len(v)} values")
+        labels = labels[keep]
+    v = v[keep]
+    if (few := _too_few(v)) is not None:
+        return few
+    n, mean = len(v), float(v.mean())
+    rng = np.random.default_rng(seed)
+    if clusters is None:
+        means = v[rng.integers(0, n, size=(resamples, n))].mean(axis=1)
+    else:
+        _, codes = np.unique(labels.astype(str), return_inverse=True)
+        sums = np.bincount(codes, weights=v)
+        counts = np.bincount(codes).astype(float)
+        m = len(sums)
+        if m < 2:
+            return mean, float("nan"), float("nan"), n
+        picks = rng.integers(0, m, size=(resamples, m))
+        means = sums[picks].sum(axis=1) / counts[picks].sum(axis=1)
+    alpha = 1 - level
+    low, high = np.quantile(means, [alpha / 2, 1 - alpha / 2])
+    return mean, float(low), float(high), n

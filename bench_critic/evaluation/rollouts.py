@@ -1,0 +1,71 @@
+"""Open-loop rollouts of a plan on the simulated hand: success, failure kind, tracking error.
+
+Each rollout starts from a fresh grasp with its own variation seed (parameter jitter and actuation
+noise, the hand's ``reset(seed)``) and plays the plan's actions step by step without feedback. Its
+outcome is the first of: ``collision`` (the object's centre enters an obstacle -- the obstacles
+themselves, without the planner's clearance), ``drop`` / ``overload`` / ``limit`` (the hand's failure),
+``missed_goal`` (the path ends farther than the success radius from the goal centre), else ``success``.
+The tracking error is the RMSE (mm) between the rollout's and the plan's object positions over the
+steps both have (a rollout cut short by a failure is compared over its own steps).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from bench_critic.data.episodes import hand_seed
+from bench_critic.hand.config import HandConfig
+from bench_critic.hand.hand import CompliantHand, Failure
+from bench_critic.planning.geometry import obstacle_clearance
+from bench_critic.planning.problem import Problem
+from bench_critic.seeding import stream
+
+OUTCOMES = ("success", "collision", "drop", "overload", "limit", "missed_goal")
+
+
+@dataclass(frozen=True)
+class Rollout:
+    index: int
+    outcome: str
+    positions: np.ndarray  # (T' + 1, 2) tracked object positions
+    rmse_mm: float
+    final_distance_mm: float
+
+    @property
+    def success(self) -> bool:
+        return self.outcome == "success"
+
+
+def tracking_rmse(tracked: np.ndarray, planned: np.ndarray) -> float:
+    """Position RMSE (mm) over the steps both paths have."""
+    n = min(len(tracked), len(planned))
+    d = np.asarray(tracked)[:n, :2] - np.asarray(planned)[:n, :2]
+    return float(np.sqrt((d**2).sum(axis=1).mean()))
+
+
+def outcome_of(positions: np.ndarray, failure: Failure, problem: Problem) -> str:
+    """The rollout's outcome (see the module docstring) from its tracked positions and the hand's failure."""
+    hits = np.flatnonzero(obstacle_clearance(problem.obstacles, positions) < 0.0)
+    if len(hits):
+        return "collision"  # a failure can only happen at the last step, so a collision before comes first
+    if failure is not Failure.NONE:
+        return failure.value
+    radius = problem.success_radius or problem.goal_radius
+    return "success" if problem.goal_distance(positions[-1]) <= radius else "missed_goal"
+
+
+def roll_out(hand_config: HandConfig, seed: int, actions: np.ndarray, planned: np.ndarray, problem: Problem,
+             count: int, stream_index: tuple[int, ...]) -> list[Rollout]:
+    """``count`` open-loop rollouts of ``actions`` on the scenario's hand (hand seed from ``seed``); rollout
+    k resets with ``stream(seed, "rollout", *stream_index, k)``."""
+    out = []
+    with CompliantHand(hand_config, hand_seed(seed)) as hand:
+        for k in range(count):
+            hand.reset(stream(seed, "rollout", *stream_index, k))
+            traj = hand.rollout(actions)
+            xy = traj.states[:, :2]
+            out.append(Rollout(k, outcome_of(xy, traj.failure, problem), xy, tracking_rmse(xy, planned),
+                               float(problem.goal_distance(xy[-1]))))
+    return out

@@ -1,0 +1,249 @@
+"""Planning experiments (paper Fig. 4, Table I, Fig. 7): plan with every variant, roll each plan out.
+
+Cells (goal, variant, plan seed): plan on the goal's problem with the variant's cost, then roll the
+plan out open-loop ``rollouts`` times on the hand. Every variant plans with the same model, classifier,
+problem and planner seed (``stream(seed, "plan", goal, s)``), and its rollouts see the same variation
+seeds (``stream(seed, "rollout", goal, s, k)``): the comparison is paired.
+
+What every planner knows comes from the data: the start state is the mean grasp state of the collected
+episodes, the workspace the positions they visited, the load range for sampling their 1st-99th
+percentiles. The failure classifier is trained on all of H_model (also where the transition model gets
+only a fraction of it, as in the Table I scenario).
+
+Every plan is also scored by the H-CRITIC along its segments (``critic`` in the paths table,
+``hcritic_mean_mm`` in the plans table) when H-CRITIC is among the variants: one yardstick for all.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from bench_critic.critics.registry import CriticContext, make_critic
+from bench_critic.critics.setup import CriticSetup, prepare
+from bench_critic.data.store import Dataset, data_key, split_episodes
+from bench_critic.evaluation.rollouts import roll_out
+from bench_critic.executors import Executor
+from bench_critic.hand.hand import STATE_NAMES
+from bench_critic.models.fitting import failure_classifier, transition_model
+from bench_critic.planning.config import GoalSpec, PlanningConfig
+from bench_critic.planning.costs import CriticCost, make_cost
+from bench_critic.planning.planner import Plan, Planner
+from bench_critic.planning.problem import Problem, ProblemError, Workspace
+from bench_critic.scenario import Scenario
+from bench_critic.seeding import generator, stream
+from bench_critic.tracking.atomic import atomic_write_text
+from bench_critic.tracking.rundir import RunDir
+from bench_critic.tracking.tables import write_table
+
+YARDSTICK = "H-CRITIC"
+
+
+# ---------------------------------------------------------------------- problems
+def start_and_loads(dataset: Dataset) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """The mean grasp state (the episodes' first states) and the loads' 1st-99th percentile range."""
+    t = dataset.table
+    start = t.loc[t["step"] == 0, list(STATE_NAMES)].to_numpy(float).mean(axis=0)
+    loads = t[list(STATE_NAMES[2:])].to_numpy(float)
+    return start, (np.percentile(loads, 1, axis=0), np.percentile(loads, 99, axis=0))
+
+
+def _random_goals(cfg: PlanningConfig, workspace: Workspace, start: np.ndarray, seed: int) -> list[GoalSpec]:
+    """Goals whose disc lies in the workspace, away from the start, each with random disc obstacles."""
+    spec = cfg.random_goals
+    rng = generator(seed, "random-goals")
+    centres = workspace.cell_centres()
+    ring = spec.radius * np.stack([np.cos(a := np.linspace(0, 2 * np.pi, 16, endpoint=False)), np.sin(a)], axis=1)
+    inside = workspace.contains(centres[:, None, :] + ring[None]).all(axis=1)
+    far = np.linalg.norm(centres - start[:2], axis=1) >= spec.min_start_distance_mm
+    pool = centres[inside & far]
+    if len(pool) < spec.count:
+        raise ProblemError(f"planning.random_goals: only {len(pool)} workspace cells can hold a goal of radius "
+                           f"{spec.radius} mm at least {spec.min_start_distance_mm} mm from the start")
+    goals: list[GoalSpec] = []
+    for idx in rng.permutation(len(pool)):
+        centre = pool[idx]
+        if any(np.linalg.norm(centre - np.asarray(g.center)) < 2 * spec.success_radius for g in goals):
+            continue
+        obstacles = []
+        tries = 0
+        while len(obstacles) < spec.obstacles and tries < 1000:
+            tries += 1
+            c = workspace.sample(rng, 1)[0]
+            keep_goal = np.linalg.norm(c - centre) > spec.success_radius + spec.obstacle_radius + cfg.clearance_mm
+            keep_start = np.linalg.norm(c - start[:2]) > spec.obstacle_radius + cfg.clearance_mm + 1.0
+            if keep_goal and keep_start:
+                obstacles.append({"circle": {"center": (float(c[0]), float(c[1])), "radius": spec.obstacle_radius}})
+        goals.append(GoalSpec(center=(float(centre[0]), float(centre[1])), radius=spec.radius,
+                              success_radius=spec.success_radius, obstacles=obstacles))
+        if len(goals) == spec.count:
+            break
+    if len(goals) < spec.count:
+        raise ProblemError(f"planning.random_goals: could place only {len(goals)} of {spec.count} separated goals")
+    return goals
+
+
+def build_problems(sc: Scenario, dataset: Dataset) -> list[Problem]:
+    """The scenario's planning problems: its listed goals, then its random ones."""
+    cfg = sc.planning
+    xy = dataset.table[list(STATE_NAMES[:2])].to_numpy(float)
+    workspace = Workspace.from_positions(xy, cfg.workspace.cell_mm, cfg.workspace.min_visits)
+    start, load_range = start_and_loads(dataset)
+    goals = list(cfg.goals) + (_random_goals(cfg, workspace, start, sc.seed) if cfg.random_goals else [])
+    problems = []
+    for g, spec in enumerate(goals):
+        where = f"planning.goals[{g}]" if g < len(cfg.goals) else f"planning.random_goals (goal {g})"
+        try:
+            problems.append(Problem(start=start, goal_center=np.array(spec.center), goal_radius=spec.radius,
+                                    obstacles=[ob.build() for ob in spec.obstacles], workspace=workspace,
+                                    clearance_mm=cfg.clearance_mm, failure_threshold=cfg.failure_threshold,
+                                    success_radius=spec.success_radius, load_range=load_range, name=where))
+        except ProblemError as err:
+            raise ProblemError(f"scenario {sc.name!r}: {err}") from None
+    return problems
+
+
+# ---------------------------------------------------------------------- models, per process
+@dataclass
+class _Setup:
+    critics: CriticSetup
+    classifier: object
+    problems: list[Problem]
+    built: dict
+
+
+_MEMO: dict[tuple[str, str], _Setup] = {}
+
+
+def _setup(sc: Scenario, cache_root: str | Path, executor=None, progress=None) -> _Setup:
+    key = (sc.digest(), str(cache_root))
+    if key not in _MEMO:
+        cs = prepare(sc, cache_root, executor, progress)
+        model_eps, _ = split_episodes(cs.dataset.episode_ids, sc.data.split.model_fraction, sc.seed)
+        clf = failure_classifier(cs.dataset, data_key(sc), model_eps, sc.models, sc.seed, cache_root)
+        _MEMO.clear()  # one scenario per process at a time
+        _MEMO[key] = _Setup(cs, clf, build_problems(sc, cs.dataset), {})
+    return _MEMO[key]
+
+
+def _critic(setup: _Setup, sc: Scenario, cache_root: str | Path, name: str):
+    if name not in setup.built:
+        cs = setup.critics
+
+        def ensemble():
+            return transition_model(cs.dataset, data_key(sc), cs.model_episodes, sc.models, sc.seed, "ensemble",
+                                    cache_root)
+
+        ctx = CriticContext(cs.train, sc.critics, sc.seed, cs.model, ensemble, sc.models.mc_dropout.passes)
+        setup.built[name] = make_critic(name, ctx)
+    return setup.built[name]
+
+
+def segment_scores(plan: Plan, cost: CriticCost) -> np.ndarray:
+    """The critic cost's edge value of each of the plan's segments, with the actions before each as history."""
+    if not plan.solved:
+        return np.zeros(0)
+    starts = np.concatenate([[0], np.cumsum(plan.segment_durations)[:-1]])
+    histories = None
+    if cost.n_history:
+        padded = np.concatenate([np.zeros((cost.n_history, 2)), plan.actions])
+        histories = np.stack([padded[t:t + cost.n_history] for t in starts])
+    return cost.edge(plan.states[starts], plan.segment_actions, plan.segment_durations, histories, None)
+
+
+# ---------------------------------------------------------------------- cells
+@dataclass(frozen=True)
+class Cell:
+    scenario: Scenario
+    cache_root: str
+    goal: int
+    variant: str
+    seed: int
+
+    @property
+    def plan_id(self) -> str:
+        return f"{self.variant}/g{self.goal}/s{self.seed}"
+
+
+def run_cell(cell: Cell) -> dict[str, list[dict]]:
+    import torch
+
+    torch.set_num_threads(1)
+    sc, cfg = cell.scenario, cell.scenario.planning
+    setup = _setup(sc, cell.cache_root)
+    problem = setup.problems[cell.goal]
+    n_h = sc.critics.n_history
+    critic = None if cell.variant == "STANDARD" else _critic(setup, sc, cell.cache_root, cell.variant)
+    cost = make_cost(cell.variant, critic, n_h)
+    planner = Planner(problem, setup.critics.model, cost, cfg.planner, setup.classifier)
+    plan = planner.solve(stream(sc.seed, "plan", cell.goal, cell.seed))
+    ids = {"plan_id": cell.plan_id, "variant": cell.variant, "goal": cell.goal, "plan_seed": cell.seed}
+    yard = np.full(len(plan.actions), np.nan)
+    if YARDSTICK in cfg.variants and plan.solved:
+        scores = segment_scores(plan, make_cost(YARDSTICK, _critic(setup, sc, cell.cache_root, YARDSTICK), n_h))
+        yard = np.repeat(scores, plan.segment_durations)
+    stats = plan.stats.summary()
+    plan_row = {**ids, "status": plan.status, "cost": plan.cost, "path_length_mm": plan.path_length_mm,
+                "planned_steps": len(plan.actions), "segments": len(plan.segment_durations),
+                "hcritic_mean_mm": float(np.mean(yard)) if plan.solved else float("nan"),
+                **{k: stats[k] for k in ("iterations", "nodes", "time_to_first_s", "iteration_to_first",
+                                         "plan_time_s", "nodes_per_s", "model_calls", "critic_calls",
+                                         "solutions", "pruned", "invalid_candidates")},
+                "best_cost_trace": json.dumps(plan.stats.best_cost_trace)}
+    paths = [{**ids, "kind": "plan", "rollout": -1, "step": t, "x_mm": x, "y_mm": y,
+              "critic": float(yard[t]) if t < len(yard) else float("nan"), "outcome": ""}
+             for t, (x, y) in enumerate(plan.states[:, :2])] if plan.solved else []
+    rollouts = []
+    if plan.solved:
+        for r in roll_out(sc.hand, sc.seed, plan.actions, plan.states, problem, cfg.rollouts,
+                          (cell.goal, cell.seed)):
+            rollouts.append({**ids, "rollout": r.index, "success": r.success, "outcome": r.outcome,
+                             "rmse_mm": r.rmse_mm, "final_distance_mm": r.final_distance_mm,
+                             "steps_executed": len(r.positions) - 1})
+            paths += [{**ids, "kind": "rollout", "rollout": r.index, "step": t, "x_mm": x, "y_mm": y,
+                       "critic": float("nan"), "outcome": r.outcome} for t, (x, y) in enumerate(r.positions)]
+    return {"plans": [plan_row], "rollouts": rollouts, "paths": paths}
+
+
+def cells(sc: Scenario, cache_root: str | Path, n_goals: int) -> list[Cell]:
+    cfg = sc.planning
+    return [Cell(sc, str(cache_root), g, v, s) for g in range(n_goals) for s in range(cfg.seeds) for v in cfg.variants]
+
+
+def run(sc: Scenario, run_dir: RunDir, cache_root: str | Path, executor: Executor, progress=None) -> dict:
+    with run_dir.stage("prepare"):
+        setup = _setup(sc, cache_root, executor, progress)
+        problems = setup.problems
+    run_dir.record(cache_keys={**setup.critics.keys, "classifier": setup.classifier.info.get("key")},
+                   start_state=problems[0].start.tolist())
+    atomic_write_text(run_dir.path / "problem.json",
+                      json.dumps({"problems": [p.spec(g) for g, p in enumerate(problems)]}, indent=1))
+    todo = cells(sc, cache_root, len(problems))
+    out: dict[str, list[dict]] = {"plans": [], "rollouts": [], "paths": []}
+    with run_dir.stage("plan_and_roll_out"):
+        for i, res in enumerate(executor.map(run_cell, todo)):
+            for k in out:
+                out[k] += res[k]
+            if progress:
+                progress(i + 1, len(todo), 0)
+    tables = {k: pd.DataFrame(v) for k, v in out.items()}
+    for name, table in tables.items():
+        write_table(table, run_dir.path / name)
+    with run_dir.stage("recording"):
+        from bench_critic.tracking.recording import write_recording
+
+        write_recording(run_dir.path / "recording.rrd", [p.spec(g) for g, p in enumerate(problems)],
+                        tables["plans"], tables["paths"], recording_id=f"{sc.name}-{sc.digest()}")
+    with run_dir.stage("report"):
+        report(run_dir.path)
+    return tables
+
+
+def report(run_dir: str | Path) -> str:
+    from bench_critic.reports.planning import write_planning_report
+
+    return write_planning_report(run_dir)

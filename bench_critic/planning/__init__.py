@@ -1,0 +1,1 @@
+"""Planning: problems (goal, obstacles, workspace), costs, and the asymptotically optimal tree planner."""

@@ -1,0 +1,155 @@
+"""The ``planning`` section of a scenario: goals, obstacles, the workspace estimate and the planner."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from pydantic import Field, model_validator
+
+from bench_critic.hand.params import Strict
+from bench_critic.planning.geometry import Circle, Obstacle, Polygon, horseshoe
+
+PositiveInt = Annotated[int, Field(gt=0)]
+PositiveFloat = Annotated[float, Field(gt=0)]
+Point = tuple[float, float]
+
+# The planning variants, as scenarios and tables spell them: STANDARD minimizes path length, the others
+# the cumulative moving average of that critic's predicted error (planning/costs.py).
+VARIANTS = ("STANDARD", "CRITIC", "H-CRITIC", "EXACT-GP", "ENSEMBLE", "MC-DROPOUT")
+
+
+class CircleSpec(Strict):
+    center: Point
+    radius: PositiveFloat
+
+
+class HorseshoeSpec(Strict):
+    """A ring sector around ``center`` with its opening of ``opening_deg`` facing ``direction_deg``."""
+
+    center: Point
+    inner_radius: PositiveFloat
+    outer_radius: PositiveFloat
+    opening_deg: Annotated[float, Field(gt=0, lt=360)] = 90.0
+    direction_deg: float = 90.0
+
+    @model_validator(mode="after")
+    def _radii(self) -> HorseshoeSpec:
+        if self.inner_radius >= self.outer_radius:
+            raise ValueError(f"inner_radius ({self.inner_radius}) must be below outer_radius ({self.outer_radius})")
+        return self
+
+
+class ObstacleSpec(Strict):
+    """Exactly one of ``circle``, ``polygon`` (a list of [x, y] vertices) or ``horseshoe``."""
+
+    circle: CircleSpec | None = None
+    polygon: list[Point] | None = None
+    horseshoe: HorseshoeSpec | None = None
+
+    @model_validator(mode="after")
+    def _one(self) -> ObstacleSpec:
+        given = [k for k in ("circle", "polygon", "horseshoe") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError(f"an obstacle is exactly one of circle, polygon or horseshoe, got {given or 'none'}")
+        if self.polygon is not None and len(self.polygon) < 3:
+            raise ValueError(f"a polygon needs at least 3 vertices, got {len(self.polygon)}")
+        return self
+
+    def build(self) -> Obstacle:
+        if self.circle is not None:
+            return Circle(tuple(self.circle.center), self.circle.radius)
+        if self.polygon is not None:
+            return Polygon(self.polygon)
+        h = self.horseshoe
+        return horseshoe(h.center, h.inner_radius, h.outer_radius, h.opening_deg, h.direction_deg)
+
+
+class GoalSpec(Strict):
+    """A goal region and the obstacles of its problem. The planner stops at ``radius``; a rollout counts as
+    reaching the goal within ``success_radius`` (the authors: 5.5 and 8 mm on their larger workspace)."""
+
+    center: Point
+    radius: PositiveFloat = 2.5
+    success_radius: PositiveFloat = 4.0
+    obstacles: list[ObstacleSpec] = []
+
+    @model_validator(mode="after")
+    def _goal_free(self) -> GoalSpec:
+        if self.success_radius < self.radius:
+            raise ValueError(f"success_radius ({self.success_radius}) must be at least radius ({self.radius})")
+        for k, ob in enumerate(self.obstacles):
+            if ob.build().signed_distance(self.center) <= 0:
+                raise ValueError(f"the goal centre {tuple(self.center)} lies inside obstacles[{k}]")
+        return self
+
+
+class RandomGoalsSpec(Strict):
+    """Goals drawn from the workspace estimate (away from the start), each with random circular obstacles."""
+
+    count: PositiveInt = 5
+    obstacles: Annotated[int, Field(ge=0)] = 6
+    obstacle_radius: PositiveFloat = 1.0
+    min_start_distance_mm: Annotated[float, Field(ge=0)] = 8.0
+    radius: PositiveFloat = 2.5
+    success_radius: PositiveFloat = 4.0
+
+
+class WorkspaceSpec(Strict):
+    """The valid workspace: cells of the object-position grid the collected data visited often enough."""
+
+    cell_mm: PositiveFloat = 1.0
+    min_visits: PositiveInt = 5
+
+
+class PlannerConfig(Strict):
+    """The tree planner's settings (planning/planner.py)."""
+
+    iterations: PositiveInt = 4000
+    # Wall-clock limit; None plans to the iteration budget only (then same seed -> same plan).
+    time_limit_s: PositiveFloat | None = None
+    goal_bias: Annotated[float, Field(ge=0, le=1)] = 0.1
+    # Candidate actions per node, sampled from [-1, 1]^2, each held for a duration drawn from this range.
+    candidates: PositiveInt = 8
+    duration: tuple[PositiveInt, PositiveInt] = (1, 10)
+    # Best-near selection: among nodes within this radius of the sample, the lowest f = cost + heuristic.
+    selection_radius: PositiveFloat = 2.0
+    # The nearness metric: mm of position per N of tendon load.
+    load_weight_mm_per_n: Annotated[float, Field(ge=0)] = 0.5
+    # Propagate all candidates of a node in one batched model call (False: one call per candidate).
+    batch: bool = True
+    # Keep extending a new node while it gets closer to the goal (DIRT's greedy continuation).
+    greedy: bool = True
+
+    @model_validator(mode="after")
+    def _ordered(self) -> PlannerConfig:
+        if self.duration[0] > self.duration[1]:
+            raise ValueError(f"duration must be (low, high) with low <= high, got {self.duration}")
+        return self
+
+
+class PlanningConfig(Strict):
+    """Planning problems, variants and rollouts of a planning scenario."""
+
+    variants: list[str] = ["STANDARD", "CRITIC", "H-CRITIC"]
+    seeds: PositiveInt = 5
+    rollouts: PositiveInt = 10
+    goals: list[GoalSpec] = []
+    random_goals: RandomGoalsSpec | None = None
+    workspace: WorkspaceSpec = WorkspaceSpec()
+    # Distance kept from every obstacle (mm, the object's centre): the obstacles are drawn on the
+    # centre's workspace, as in the paper's figures.
+    clearance_mm: Annotated[float, Field(ge=0)] = 0.5
+    # A transition is invalid where the failure classifier's probability reaches this.
+    failure_threshold: Annotated[float, Field(gt=0, le=1)] = 0.5
+    planner: PlannerConfig = PlannerConfig()
+
+    @model_validator(mode="after")
+    def _check(self) -> PlanningConfig:
+        unknown = [v for v in self.variants if v not in VARIANTS]
+        if unknown:
+            raise ValueError(f"unknown variant {unknown[0]!r}; expected one of {', '.join(VARIANTS)}")
+        if len(set(self.variants)) != len(self.variants) or not self.variants:
+            raise ValueError("variants must be a non-empty list without repeats")
+        if not self.goals and self.random_goals is None:
+            raise ValueError("give goals, random_goals or both")
+        return self
