@@ -105,10 +105,9 @@ def run(sc: Scenario, run_dir: RunDir, cache_root: str | Path, executor: Executo
             cells.append(Cell(sc, str(cache_root), f, s, names, k_sweep=full))
     rows = []
     with run_dir.stage("fit_and_score"):
-        for i, cell_rows in enumerate(executor.map(run_cell, cells)):
-            rows += cell_rows
-            if progress:
-                progress(i + 1, len(cells), 0)
+        keys = [f"{c.fraction}/{c.seed}" for c in cells]
+        for cell_rows in run_dir.map_cells("fit_and_score", run_cell, cells, keys, executor, progress):
+            rows += [tuple(r) for r in cell_rows]
     table = pd.DataFrame(rows, columns=COLUMNS)
     write_table(table, run_dir.path / "critic_sweep")
     with run_dir.stage("report"):

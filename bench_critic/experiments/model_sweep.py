@@ -128,10 +128,9 @@ def run(sc: Scenario, run_dir: RunDir, cache_root: str | Path, executor: Executo
     cells = [Cell(sc, str(cache_root), f, s) for f in sc.model_sweep.fractions for s in range(sc.model_sweep.seeds)]
     rows = baseline_rows(sc, dataset.subset(critic_eps))
     with run_dir.stage("train_and_evaluate"):
-        for i, cell_rows in enumerate(executor.map(run_cell, cells)):
-            rows += cell_rows
-            if progress:
-                progress(i + 1, len(cells), 0)
+        keys = [f"{c.fraction}/{c.seed}" for c in cells]
+        for cell_rows in run_dir.map_cells("train_and_evaluate", run_cell, cells, keys, executor, progress):
+            rows += [tuple(r) for r in cell_rows]
     with run_dir.stage("classifier"):
         rows += classifier_rows(sc, str(cache_root))
     table = pd.DataFrame(rows, columns=COLUMNS)

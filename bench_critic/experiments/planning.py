@@ -225,11 +225,10 @@ def run(sc: Scenario, run_dir: RunDir, cache_root: str | Path, executor: Executo
     todo = cells(sc, cache_root, len(problems))
     out: dict[str, list[dict]] = {"plans": [], "rollouts": [], "paths": []}
     with run_dir.stage("plan_and_roll_out"):
-        for i, res in enumerate(executor.map(run_cell, todo)):
+        for res in run_dir.map_cells("plan_and_roll_out", run_cell, todo, [c.plan_id for c in todo], executor,
+                                     progress):
             for k in out:
                 out[k] += res[k]
-            if progress:
-                progress(i + 1, len(todo), 0)
     tables = {k: pd.DataFrame(v) for k, v in out.items()}
     for name, table in tables.items():
         write_table(table, run_dir.path / name)

@@ -3,17 +3,24 @@
 ``runs/<scenario>/<UTC time>-<hash>/`` (or ``--out``) holds ``manifest.json`` -- the resolved scenario
 and its hash, seeds, command line, provenance (git commit, package versions, host), stage timings and a
 status that is set to ``complete`` last -- and the run's tables, figures and report.
+
+Work is split into cells (a sweep point, a plan and its rollouts); ``map_cells`` stores each cell's result
+atomically under ``cells/`` as it arrives, so ``RunDir.resume`` continues a killed run without
+recomputing finished cells. Every result goes through the same JSON round trip whether it was computed
+now or read back, so a resumed run's tables equal an uninterrupted run's.
 """
 
 from __future__ import annotations
 
 import json
+import shutil
 import time
+from collections.abc import Callable, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
 from bench_critic.scenario import Scenario
-from bench_critic.tracking.atomic import atomic_write_json
+from bench_critic.tracking.atomic import atomic_write_json, atomic_write_text
 from bench_critic.tracking.provenance import provenance
 
 MANIFEST = "manifest.json"
@@ -39,6 +46,7 @@ class RunDir:
             **provenance(),
         }
         path.mkdir(parents=True, exist_ok=True)
+        shutil.rmtree(path / "cells", ignore_errors=True)  # a fresh run into an old directory reuses nothing
         self._write()
 
     @classmethod
@@ -49,8 +57,46 @@ class RunDir:
             out = Path(root) / scenario.name / f"{stamp}-{scenario.digest()[:8]}"
         return cls(Path(out), scenario, command)
 
+    @classmethod
+    def resume(cls, path: str | Path, scenario: Scenario, command: str) -> RunDir:
+        """Continue the run in ``path``: same scenario (hash) required; finished cells are kept."""
+        path = Path(path)
+        old = read_manifest(path)
+        if old.get("hash") != scenario.digest() or old.get("profile") != scenario.profile:
+            raise ValueError(f"{path}: cannot resume: the run was made from scenario {old.get('scenario')!r} "
+                             f"(profile {old.get('profile')!r}, hash {old.get('hash')}), not {scenario.name!r} "
+                             f"(profile {scenario.profile!r}, hash {scenario.digest()})")
+        run = cls.__new__(cls)
+        run.path = path
+        run.manifest = {**old, **provenance(), "status": "running", "command": command,
+                        "resumed_utc": [*old.get("resumed_utc", []), _utc()]}
+        run._write()
+        return run
+
     def _write(self) -> None:
         atomic_write_json(self.path / MANIFEST, self.manifest)
+
+    def map_cells(self, name: str, fn: Callable, cells: Sequence, keys: Sequence[str], executor,
+                  progress=None) -> list:
+        """``[fn(c) for c in cells]`` on ``executor``, each result stored under ``cells/<name>/`` as it arrives;
+        cells whose result is stored (same key) are read back instead of run."""
+        if len(set(keys)) != len(keys) or len(keys) != len(cells):
+            raise ValueError("map_cells needs one distinct key per cell")
+        store = self.path / "cells" / name
+        store.mkdir(parents=True, exist_ok=True)
+        files = [store / f"{i:05d}.json" for i in range(len(cells))]
+        results: list = [_read_cell(f, k) for f, k in zip(files, keys, strict=True)]
+        todo = [i for i, r in enumerate(results) if r is None]
+        done = len(cells) - len(todo)
+        self.manifest.setdefault("cells", {})[name] = {"total": len(cells), "reused": done}
+        self._write()
+        for n, (i, res) in enumerate(zip(todo, executor.map(fn, [cells[i] for i in todo]), strict=True)):
+            text = json.dumps({"key": keys[i], "result": res}, default=_plain)
+            atomic_write_text(files[i], text)
+            results[i] = json.loads(text)["result"]
+            if progress:
+                progress(done + n + 1, len(cells), 0)
+        return results
 
     @contextmanager
     def stage(self, name: str):
@@ -77,6 +123,22 @@ def read_manifest(run_dir: str | Path) -> dict:
         return json.loads(path.read_text())
     except (OSError, ValueError) as err:
         raise ValueError(f"{path}: not a run directory's manifest ({err})") from None
+
+
+def _plain(obj):
+    """JSON for numpy scalars and arrays in cell results."""
+    if hasattr(obj, "tolist"):
+        return obj.tolist()
+    raise TypeError(f"cell results must be JSON data, got {type(obj).__name__}")
+
+
+def _read_cell(path: Path, key: str):
+    """A stored cell result, or None when absent, unreadable or stored for another cell."""
+    try:
+        stored = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return stored["result"] if isinstance(stored, dict) and stored.get("key") == key else None
 
 
 def _utc() -> str:
