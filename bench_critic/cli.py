@@ -1,4 +1,4 @@
-"""The ``bench-critic`` command line: ``validate``, ``collect``, ``run`` and ``report``."""
+"""The ``bench-critic`` command: ``validate``, ``list``, ``collect``, ``run``, ``report``, ``replay``, ``cache``."""
 
 from __future__ import annotations
 
@@ -97,7 +97,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     executor_kind = args.executor or sc.execution.executor
     workers = args.workers or sc.execution.workers
     command = " ".join(["bench-critic", *sys.argv[1:]]) if args.command_line is None else args.command_line
-    run_dir = RunDir.create(sc, command, args.out)
+    if args.resume:
+        run_dir = RunDir.resume(Path(args.out) if args.out else _unfinished_run(sc), sc, command)
+        print(f"resuming {run_dir.path}", file=sys.stderr)
+    else:
+        run_dir = RunDir.create(sc, command, args.out)
     progress = _Progress(not args.no_progress)
     executor = make_executor(executor_kind, workers)
     try:
@@ -110,6 +114,103 @@ def _cmd_run(args: argparse.Namespace) -> int:
     report = run_dir.path / ("report.md" if (run_dir.path / "report.md").exists() else "summary.md")
     print(report.read_text())
     print(f"run directory: {run_dir.path}")
+    return 0
+
+
+def _unfinished_run(sc) -> Path:
+    """The newest run directory of ``sc`` (same hash) under runs/ that did not complete."""
+    from bench_critic.tracking.rundir import read_manifest
+
+    found = []
+    for path in sorted(Path("runs", sc.name).glob(f"*-{sc.digest()[:8]}")):
+        try:
+            if read_manifest(path).get("status") != "complete":
+                found.append(path)
+        except ValueError:
+            continue
+    if not found:
+        raise ValueError(f"no unfinished run of {sc.name!r} (profile {sc.profile}, hash {sc.digest()[:8]}) under "
+                         f"runs/{sc.name}/ to resume; give its directory with --out")
+    return found[-1]
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    import shlex
+    import subprocess
+
+    from bench_critic.tracking.recording import replay_command
+
+    path = Path(args.run_dir) / "recording.rrd"
+    if not path.is_file():
+        raise ValueError(f"{args.run_dir}: no recording.rrd (only planning runs log one)")
+    cmd = replay_command(path)
+    print(shlex.join(cmd))
+    if args.print_only:
+        return 0
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        print("bench-critic: no display here: run the command above where there is one (or copy the .rrd)",
+              file=sys.stderr)
+        return 0
+    return subprocess.call(cmd)
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    from bench_critic.critics.config import CRITIC_NAMES
+    from bench_critic.executors import EXECUTORS
+    from bench_critic.experiments import REGISTRY
+    from bench_critic.planning.config import VARIANTS
+
+    root = Path(args.scenarios_dir)
+    print(f"scenarios in {root}/:")
+    for path in sorted(root.glob("*.yaml")):
+        defined = []
+        for profile in PROFILES:
+            try:
+                sc = load_scenario(path, profile)
+            except ProfileNotDefined:
+                continue
+            except ScenarioError as err:
+                print(f"  {path.name}: INVALID: {str(err).splitlines()[-1].strip()}")
+                break
+            defined.append(profile)
+        else:
+            print(f"  {path.name:26s} kind {sc.kind:18s} profiles {', '.join(defined):22s} {sc.description}")
+    print(f"profiles:          {', '.join(PROFILES)}")
+    print(f"kinds:             {', '.join(REGISTRY)}")
+    print(f"planning variants: {', '.join(VARIANTS)}")
+    print(f"critics:           {', '.join(CRITIC_NAMES)}")
+    print(f"executors:         {', '.join(EXECUTORS)}")
+    return 0
+
+
+def _cmd_cache(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from bench_critic.tracking import cache
+
+    root = args.cache_dir
+    if args.action == "ls":
+        rows = [e.row() for e in cache.entries(root)]
+        if not rows:
+            print(f"{root}: empty")
+            return 0
+        table = pd.DataFrame(rows)
+        print(table.to_string(index=False))
+        print(f"{len(rows)} entries, {table['MB'].sum():.1f} MB in {root}")
+        return 0
+    if args.action == "verify":
+        bad = 0
+        for entry in cache.entries(root):
+            problems = cache.verify(entry)
+            bad += bool(problems)
+            status = "ok" if not problems else "BAD: " + "; ".join(problems)
+            print(f"{entry.kind}/{entry.key}: {status}")
+        print(f"{bad} bad entries" if bad else "every entry intact")
+        return 1 if bad else 0
+    removed = cache.gc(root, args.older_than_days, args.dry_run)
+    for entry, why in removed:
+        print(f"{'would remove' if args.dry_run else 'removed'} {entry.kind}/{entry.key} ({why})")
+    print(f"{len(removed)} entries {'to remove' if args.dry_run else 'removed'}")
     return 0
 
 
@@ -153,9 +254,25 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("run", help="run every stage the scenario needs into a run directory")
     _add_work_options(p, "run directory (default runs/<name>/<UTC time>-<hash>)")
     p.set_defaults(func=_cmd_run)
+    p.add_argument("--resume", action="store_true",
+                   help="continue an interrupted run (--out DIR, or the newest unfinished one) without redoing "
+                        "finished cells")
     p = sub.add_parser("report", help="rebuild the reports of finished runs from their stored tables")
     p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
     p.set_defaults(func=_cmd_report)
+    p = sub.add_parser("replay", help="open a run's recording in the Rerun viewer (and print the command)")
+    p.add_argument("run_dir", metavar="RUN_DIR")
+    p.add_argument("--print-only", action="store_true", help="print the viewer command without starting it")
+    p.set_defaults(func=_cmd_replay)
+    p = sub.add_parser("list", help="shipped scenarios, profiles and registered variants")
+    p.add_argument("--scenarios-dir", default="scenarios")
+    p.set_defaults(func=_cmd_list)
+    p = sub.add_parser("cache", help="the artifact cache: ls, verify, gc")
+    p.add_argument("action", choices=("ls", "verify", "gc"))
+    p.add_argument("--cache-dir", type=Path, default=DEFAULT_CACHE)
+    p.add_argument("--older-than-days", type=float, default=None, help="gc: also remove entries unused this long")
+    p.add_argument("--dry-run", action="store_true", help="gc: say what would be removed")
+    p.set_defaults(func=_cmd_cache)
     return parser
 
 

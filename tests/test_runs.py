@@ -1,0 +1,137 @@
+"""Run directories of the planning experiment: resume after a kill, same seed -> same tables, Ray = local."""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+import pytest
+
+from bench_critic.cli import main
+from bench_critic.executors import SerialExecutor
+from bench_critic.experiments import get_kind
+from bench_critic.scenario import load_scenario
+from bench_critic.tracking.rundir import RunDir, read_manifest
+from bench_critic.tracking.tables import read_table
+
+from conftest import SCENARIOS
+
+# Wall-clock figures differ between any two runs; everything else must not.
+TIMING = ["plan_time_s", "nodes_per_s", "time_to_first_s", "best_cost_trace"]
+TINY = {"planning": {"variants": ["STANDARD", "CRITIC"], "seeds": 2, "rollouts": 2, "planner": {"iterations": 250}}}
+
+
+@pytest.fixture(scope="module")
+def tiny_planning():
+    return load_scenario(SCENARIOS / "horseshoe.yaml", "quick", overrides=TINY)
+
+
+class Killed(Exception):
+    pass
+
+
+class DiesAfter:
+    """A serial executor killed after ``n`` finished tasks (what a SIGKILL leaves, minus the process)."""
+
+    def __init__(self, n: int):
+        self.n = n
+
+    def map(self, fn, items):
+        for i, item in enumerate(items):
+            if i == self.n:
+                raise Killed
+            yield fn(item)
+
+
+def tables(path) -> dict[str, pd.DataFrame]:
+    out = {name: read_table(path / name) for name in ("plans", "rollouts", "paths")}
+    out["plans"] = out["plans"].drop(columns=TIMING)
+    return out
+
+
+def run(sc, path, cache, executor, resume=False):
+    run_dir = RunDir.resume(path, sc, "test") if resume else RunDir.create(sc, "test", path)
+    get_kind(sc.kind).run(sc, run_dir, cache, executor)
+    run_dir.complete()
+    return run_dir
+
+
+def assert_same(a: dict, b: dict) -> None:
+    for name in a:
+        pd.testing.assert_frame_equal(a[name], b[name], obj=name)
+
+
+def test_resume_after_a_kill_equals_an_uninterrupted_run(tiny_planning, quick_cache, quick_data, tmp_path):
+    whole = run(tiny_planning, tmp_path / "whole", quick_cache, SerialExecutor())
+    again = run(tiny_planning, tmp_path / "again", quick_cache, SerialExecutor())
+    assert_same(tables(whole.path), tables(again.path))  # same seed, same tables
+
+    killed = RunDir.create(tiny_planning, "test", tmp_path / "killed")
+    with pytest.raises(Killed):
+        get_kind("planning").run(tiny_planning, killed, quick_cache, DiesAfter(3))
+    manifest = read_manifest(killed.path)
+    assert manifest["status"] == "running"  # nothing passes for complete
+    assert not (killed.path / "plans.parquet").exists() and not (killed.path / "recording.rrd").exists()
+    assert len(list((killed.path / "cells" / "plan_and_roll_out").glob("*.json"))) == 3
+
+    resumed = run(tiny_planning, killed.path, quick_cache, SerialExecutor(), resume=True)
+    manifest = read_manifest(resumed.path)
+    assert manifest["status"] == "complete" and manifest["cells"]["plan_and_roll_out"] == {"total": 4, "reused": 3}
+    assert len(manifest["resumed_utc"]) == 1
+    assert_same(tables(whole.path), tables(resumed.path))
+
+
+def test_resume_refuses_another_scenario(tiny_planning, tmp_path):
+    RunDir.create(tiny_planning, "test", tmp_path / "r")
+    other = load_scenario(SCENARIOS / "horseshoe.yaml", "quick")
+    with pytest.raises(ValueError, match="cannot resume"):
+        RunDir.resume(tmp_path / "r", other, "test")
+
+
+def test_a_fresh_run_into_an_old_directory_reuses_nothing(tiny_planning, tmp_path):
+    old = RunDir.create(tiny_planning, "test", tmp_path / "r")
+    (old.path / "cells" / "x").mkdir(parents=True)
+    (old.path / "cells" / "x" / "00000.json").write_text(json.dumps({"key": "k", "result": 1}))
+    RunDir.create(tiny_planning, "test", tmp_path / "r")
+    assert not (tmp_path / "r" / "cells").exists()
+
+
+def test_cli_list_and_cache_commands(quick_cache, quick_data, capsys):
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    assert "horseshoe.yaml" in out and "five_goals.yaml" in out and "H-CRITIC" in out
+    assert main(["cache", "ls", "--cache-dir", str(quick_cache)]) == 0
+    assert "episodes" in capsys.readouterr().out
+    assert main(["cache", "verify", "--cache-dir", str(quick_cache)]) == 0
+    assert "every entry intact" in capsys.readouterr().out
+
+
+def test_cache_verify_and_gc_find_a_corrupt_entry(tiny_scenario, tmp_path, capsys):
+    from bench_critic.data.store import Collector
+
+    Collector(tiny_scenario, tmp_path).collect()
+    episode = next((tmp_path / "episodes").rglob("ep_000001.parquet"))
+    episode.write_bytes(episode.read_bytes()[:-40])  # a torn write
+    assert main(["cache", "verify", "--cache-dir", str(tmp_path)]) == 1
+    assert "ep_000001.parquet: corrupt or partial" in capsys.readouterr().out
+    assert main(["cache", "gc", "--dry-run", "--cache-dir", str(tmp_path)]) == 0
+    assert episode.exists()
+    assert main(["cache", "gc", "--cache-dir", str(tmp_path)]) == 0
+    assert not episode.parent.exists()
+    again = Collector(tiny_scenario, tmp_path).collect()  # rebuilt on demand
+    assert again.table["episode"].nunique() == tiny_scenario.data.episodes
+
+
+@pytest.mark.ray
+def test_ray_gives_the_same_planning_tables_as_local(tiny_planning, quick_cache, quick_data, tmp_path):
+    ray = pytest.importorskip("ray", reason="the Ray executor is an optional extra")
+    from bench_critic.executors import RayExecutor
+
+    assert ray is not None
+    local = run(tiny_planning, tmp_path / "local", quick_cache, SerialExecutor())
+    executor = RayExecutor(2)
+    try:
+        distributed = run(tiny_planning, tmp_path / "ray", str(quick_cache), executor)
+    finally:
+        executor.close()
+    assert_same(tables(local.path), tables(distributed.path))
