@@ -156,6 +156,10 @@ def test_exact_gp_critic_fits_and_is_deterministic():
     # Same pessimistic prior as the local GP far from the data.
     far_mean, _ = critic.predict(x.mean(axis=0) + 1000 * x.std(axis=0))
     assert far_mean[0] == pytest.approx(critic.hyper.mean_far, rel=1e-6)
+    # The cached-Cholesky posterior is gpytorch's exact posterior (mean and latent variance).
+    ref_mean, ref_var = critic.predict_gpytorch(x_test)
+    np.testing.assert_allclose(mean, ref_mean, rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(var, ref_var, rtol=1e-4, atol=1e-8)
 
 
 def test_fit_hyperparameters_is_deterministic_and_scale_free():

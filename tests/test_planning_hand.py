@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
-import pandas as pd
 import pytest
 
+from bench_critic.cli import main
 from bench_critic.evaluation.rollouts import OUTCOMES, outcome_of, roll_out, tracking_rmse
-from bench_critic.experiments import get_kind
 from bench_critic.experiments.planning import build_problems, start_and_loads
 from bench_critic.hand.hand import Failure
 from bench_critic.models.config import ModelsConfig
@@ -19,7 +18,7 @@ from bench_critic.planning.planner import Planner
 from bench_critic.planning.problem import Problem, Workspace
 from bench_critic.scenario import load_scenario
 from bench_critic.tracking.recording import recording_summary
-from bench_critic.tracking.rundir import RunDir, read_manifest
+from bench_critic.tracking.rundir import read_manifest
 from bench_critic.tracking.tables import read_table
 
 from conftest import SCENARIOS
@@ -69,31 +68,34 @@ def test_rollout_outcomes_and_tracking_error(hand_problem):
     assert tracking_rmse(up[:3] + [0.0, 1.0], up) == pytest.approx(1.0)  # over the steps both have
 
 
-def test_planning_experiment_tables_report_and_recording(quick_cache, quick_data, tmp_path):
-    """The horseshoe scenario's quick profile, shrunk: one row per plan and per rollout, a report, a recording."""
-    sc = load_scenario(SCENARIOS / "horseshoe.yaml", "quick", overrides={
-        "planning": {"variants": ["STANDARD", "H-CRITIC"], "seeds": 2, "rollouts": 2, "planner": {"iterations": 300}}})
+def test_the_readme_main_command_makes_a_complete_run(quick_cache, quick_data, tmp_path, capsys):
+    """`bench-critic run scenarios/horseshoe.yaml --profile quick` (the README's main command, into this
+    session's cache): one row per plan and per rollout, a report, a recording, a complete manifest."""
+    out = tmp_path / "run"
+    code = main(["run", str(SCENARIOS / "horseshoe.yaml"), "--profile", "quick", "--no-progress", "--out", str(out),
+                 "--cache-dir", str(quick_cache)])
+    assert code == 0
+    assert "Table I" in capsys.readouterr().out or (out / "report.md").is_file()
+    sc = load_scenario(SCENARIOS / "horseshoe.yaml", "quick")
+    cfg = sc.planning
     problems = build_problems(sc, quick_data[0])
     assert len(problems) == 1 and len(problems[0].obstacles) == 1
-    run_dir = RunDir.create(sc, "test", tmp_path / "run")
-    from bench_critic.executors import SerialExecutor
-
-    tables = get_kind("planning").run(sc, run_dir, quick_cache, SerialExecutor())
-    run_dir.complete()
-    plans, rollouts = read_table(run_dir.path / "plans"), read_table(run_dir.path / "rollouts")
-    assert len(plans) == 4 and set(plans["variant"]) == {"STANDARD", "H-CRITIC"}
+    plans, rollouts = read_table(out / "plans"), read_table(out / "rollouts")
+    assert len(plans) == len(cfg.variants) * cfg.seeds and plans["plan_id"].is_unique
+    assert set(plans["variant"]) == set(cfg.variants)
     solved = plans[plans["status"] == "solved"]
-    assert len(rollouts) == 2 * len(solved) and rollouts["outcome"].isin(OUTCOMES).all()
+    assert len(solved) >= 1
+    assert len(rollouts) == cfg.rollouts * len(solved) and rollouts["outcome"].isin(OUTCOMES).all()
     assert set(rollouts["plan_id"]) == set(solved["plan_id"])
-    pd.testing.assert_frame_equal(plans.drop(columns=["plan_time_s", "nodes_per_s", "time_to_first_s",
-                                                      "best_cost_trace"]),
-                                  tables["plans"].drop(columns=["plan_time_s", "nodes_per_s", "time_to_first_s",
-                                                                "best_cost_trace"]))
-    # Paired design: both variants plan with the same seeds and roll out with the same variation seeds.
-    assert (plans.groupby("variant")["plan_seed"].apply(list).apply(sorted) == [[0, 1], [0, 1]]).all()
-    summary = recording_summary(run_dir.path / "recording.rrd")
+    # Paired design: every variant plans with the same seeds.
+    assert all(sorted(g) == list(range(cfg.seeds)) for _, g in plans.groupby("variant")["plan_seed"])
+    summary = recording_summary(out / "recording.rrd")
     assert summary["rollouts"] == len(rollouts) and summary["plans"] == len(solved)
-    for name in ("report.md", "table1.md", "table1.tex", "plans.png", "problem.json"):
-        assert (run_dir.path / name).is_file(), name
-    manifest = read_manifest(run_dir.path)
+    for name in ("report.md", "table1.md", "table1.tex", "plans.png", "success.png", "problem.json"):
+        assert (out / name).is_file(), name
+    manifest = read_manifest(out)
     assert manifest["status"] == "complete" and "classifier" in manifest["cache_keys"]
+    assert manifest["git"]["commit"] and manifest["packages"]["rerun-sdk"]
+    assert main(["report", str(out)]) == 0  # rebuilt from the stored tables alone
+    assert main(["replay", str(out), "--print-only"]) == 0
+    assert str(out / "recording.rrd") in capsys.readouterr().out

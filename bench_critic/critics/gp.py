@@ -519,7 +519,20 @@ class ExactGPCritic:
         self.n_train = len(idx)
         self._fast_pred_var = fast_pred_var
         xs = torch.from_numpy(self.scaler.apply(x[idx]))
-        self._model = _fixed_model(xs, torch.from_numpy(e[idx]), self.hyper)
+        ys = torch.from_numpy(e[idx])
+        self._model = _fixed_model(xs, ys, self.hyper)  # the gpytorch reference (``predict_gpytorch``)
+        # The posterior's train-side factors, once: gpytorch rebuilds its prediction cache per call in this
+        # setting (~90 ms per single query at 1,000 points in 87-D), which a planner querying edge by edge
+        # cannot afford. Same model, same Cholesky: exact, not an approximation.
+        self._ls = torch.from_numpy(self.hyper.lengthscales.copy())
+        self._x = xs / self._ls
+        gram = self._rbf(self._x, self._x) + self.hyper.noise * torch.eye(len(xs), dtype=torch.float64)
+        self._chol = torch.linalg.cholesky(gram)
+        self._alpha = torch.cholesky_solve((ys - self.hyper.mean_far)[:, None], self._chol)[:, 0]
+
+    def _rbf(self, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+        sq = (a * a).sum(1)[:, None] + (b * b).sum(1)[None, :] - 2.0 * a @ b.T
+        return self.hyper.outputscale * torch.exp(-0.5 * sq.clamp_min(0.0))
 
     def predict(self, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Posterior mean and latent variance of the error at each query.
@@ -533,6 +546,20 @@ class ExactGPCritic:
         Raises:
             ValueError: a query of the wrong dimension, or with NaN/inf.
         """
+        q = torch.from_numpy(self.scaler.apply(_check_queries(queries, self.dim)))
+        if len(q) == 0:
+            return np.empty(0), np.empty(0)
+        means, variances = [], []
+        with torch.no_grad():
+            for start in range(0, len(q), _GP_CHUNK):
+                cross = self._rbf(q[start:start + _GP_CHUNK] / self._ls, self._x)  # (b, n)
+                means.append(self.hyper.mean_far + cross @ self._alpha)
+                v = torch.linalg.solve_triangular(self._chol, cross.T, upper=False)
+                variances.append((self.hyper.outputscale - (v * v).sum(0)).clamp_min(0.0))
+        return torch.cat(means).numpy(), torch.cat(variances).numpy()
+
+    def predict_gpytorch(self, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The same posterior through gpytorch (the reference ``predict`` is tested against)."""
         q = torch.from_numpy(self.scaler.apply(_check_queries(queries, self.dim)))
         if len(q) == 0:
             return np.empty(0), np.empty(0)

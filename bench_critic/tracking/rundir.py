@@ -90,12 +90,14 @@ class RunDir:
         done = len(cells) - len(todo)
         self.manifest.setdefault("cells", {})[name] = {"total": len(cells), "reused": done}
         self._write()
+        if progress:
+            progress(done, len(cells), 0, stage=name)
         for n, (i, res) in enumerate(zip(todo, executor.map(fn, [cells[i] for i in todo]), strict=True)):
             text = json.dumps({"key": keys[i], "result": res}, default=_plain)
             atomic_write_text(files[i], text)
             results[i] = json.loads(text)["result"]
             if progress:
-                progress(done + n + 1, len(cells), 0)
+                progress(done + n + 1, len(cells), 0, stage=name)
         return results
 
     @contextmanager
