@@ -207,16 +207,22 @@ def _draw_problem(ax, problem: dict | None) -> None:
     ax.plot(*problem["start"], marker="o", ms=6, mfc="white", mec="k", zorder=5, ls="none")
 
 
-def _problem_limits(problem: dict | None) -> list[tuple[float, float, float, float]]:
-    """Bounding boxes (x0, x1, y0, y1) of what ``_draw_problem`` draws."""
+def _problem_limits(problem: dict | None, workspace: bool = True) -> list[tuple[float, float, float, float]]:
+    """Bounding boxes (x0, x1, y0, y1) of what ``_draw_problem`` draws (the workspace's only if asked)."""
     if problem is None:
         return []
     boxes = []
-    ws = problem.get("workspace")
-    if ws:
-        mask = np.asarray(ws["mask"])
+    for ob in problem.get("obstacles", []):
+        pts = np.asarray(ob["vertices"], float) if ob["type"] == "polygon" else (
+            np.asarray(ob["center"], float) + float(ob["radius"]) * np.array([[-1, -1], [1, 1]]))
+        boxes.append((pts[:, 0].min(), pts[:, 0].max(), pts[:, 1].min(), pts[:, 1].max()))
+    ws = problem.get("workspace") if workspace else None
+    if ws:  # the occupied cells, not the padded grid
+        rows, cols = np.nonzero(np.asarray(ws["mask"]))
         c = float(ws["cell_mm"])
-        boxes.append((ws["x0"], ws["x0"] + mask.shape[1] * c, ws["y0"], ws["y0"] + mask.shape[0] * c))
+        if len(rows):
+            boxes.append((ws["x0"] + cols.min() * c, ws["x0"] + (cols.max() + 1) * c,
+                          ws["y0"] + rows.min() * c, ws["y0"] + (rows.max() + 1) * c))
     (gx, gy), (sx, sy) = problem["goal_center"], problem["start"]
     radius = max(problem["goal_radius"], problem.get("success_radius") or 0)
     boxes += [(gx - radius, gx + radius, gy - radius, gy + radius), (sx, sx, sy, sy)]
@@ -229,8 +235,12 @@ def plans_figure(summary: pd.DataFrame, paths: pd.DataFrame, rollouts: pd.DataFr
     where successful, red where failed) over the workspace; returns the matplotlib figure."""
     goals = list(dict.fromkeys(int(g) for g in summary["goal"]))
     variants = list(dict.fromkeys(summary["variant"].astype(str)))
-    fig, axes = plt.subplots(len(goals), len(variants), figsize=(3.8 * len(variants), 3.6 * len(goals)),
+    cols = min(len(variants), 3)  # variants wrap onto rows of three per goal
+    per_goal = -(-len(variants) // cols)
+    fig, grid = plt.subplots(len(goals) * per_goal, cols, figsize=(4.2 * cols, 4.0 * len(goals) * per_goal),
                              constrained_layout=True, squeeze=False)
+    for ax in grid.ravel()[len(goals) * len(variants):]:
+        ax.set_visible(False)
     ok = {(str(p), int(k)): bool(s) for p, k, s in zip(rollouts["plan_id"], rollouts["rollout"],
                                                         rollouts["success"], strict=True)}
     ids = plans["plan_id"].astype(str)
@@ -239,13 +249,14 @@ def plans_figure(summary: pd.DataFrame, paths: pd.DataFrame, rollouts: pd.DataFr
                                                                             strict=True))))
     for i, goal in enumerate(goals):
         problem = problems.get(goal)
-        boxes = _problem_limits(problem)
+        boxes = _problem_limits(problem, workspace=False)  # zoom on the problem and the paths
         row_paths = paths[paths["_goal"] == goal]
         if len(row_paths):
             boxes.append((row_paths["x_mm"].min(), row_paths["x_mm"].max(),
                           row_paths["y_mm"].min(), row_paths["y_mm"].max()))
         for j, variant in enumerate(variants):
-            ax = axes[i, j]
+            k = i * per_goal * cols + j
+            ax = grid[k // cols, k % cols]
             r = summary[(summary["goal"] == goal) & (summary["variant"] == variant)].iloc[0]
             _draw_problem(ax, problem)
             cell = row_paths[row_paths["_variant"] == variant]
@@ -267,7 +278,7 @@ def plans_figure(summary: pd.DataFrame, paths: pd.DataFrame, rollouts: pd.DataFr
             ax.set_title(f"goal {goal}, {variant}\n{subtitle}", fontsize=9)
             if boxes:
                 b = np.asarray(boxes, dtype=float)
-                pad = 3.0
+                pad = 4.0
                 ax.set_xlim(b[:, 0].min() - pad, b[:, 1].max() + pad)
                 ax.set_ylim(b[:, 2].min() - pad, b[:, 3].max() + pad)
             ax.set_aspect("equal")
