@@ -35,7 +35,7 @@ def test_model_sweep_quick_end_to_end_and_report_rebuild(tmp_path):
     summary = pd.read_csv(run / "summary.csv")
     assert "| 25 |" in report and "| 100 |" in report and "ROC AUC" in report
     # the report is rebuilt from the stored table alone, identically
-    for name in ("report.md", "summary.csv", "fig2a.png"):
+    for name in ("report.md", "summary.csv", "summary.tex", "fig2a.png"):
         (run / name).unlink()
     assert write_model_sweep_report(run) == report
     pd.testing.assert_frame_equal(pd.read_csv(run / "summary.csv"), summary)

@@ -273,3 +273,12 @@ def test_tex_escapes_special_characters(tmp_path):
     tex = (run / "table1.tex").read_text()
     assert r"H\_CRITIC\&\%" in tex and "H_CRITIC" not in tex
     assert json.loads((run / "problem.json").read_text())["problems"][0]["goal"] == 0
+
+
+def test_latex_tabular_of_a_summary_table():
+    from bench_critic.reports.latex import latex_tabular
+
+    table = pd.DataFrame({"critic": ["H-CRITIC", "a_b&c"], "rate %": [12.3456, float("nan")], "n": [3, 4]})
+    tex = latex_tabular(table)
+    assert tex.count(r"\begin{tabular}{lll}") == 1 and tex.count(r"\end{tabular}") == 1
+    assert r"rate \% & n \\" in tex and r"a\_b\&c & NA & 4 \\" in tex and "H-CRITIC & 12.35 & 3" in tex

@@ -12,9 +12,10 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from bench_critic.reports.intervals import mean_ci  # noqa: E402
+from bench_critic.reports.latex import write_report_table  # noqa: E402
 from bench_critic.tracking.atomic import atomic_write, atomic_write_text  # noqa: E402
 from bench_critic.tracking.rundir import read_manifest  # noqa: E402
-from bench_critic.tracking.tables import read_table, write_table  # noqa: E402
+from bench_critic.tracking.tables import read_table  # noqa: E402
 
 
 def _header(manifest: dict, title: str) -> list[str]:
@@ -44,7 +45,7 @@ def write_critic_sweep_report(run_dir: str | Path) -> str:
         rows.append({"critic": critic, "fraction": fraction, "metric": metric, "n_seeds": n, "mean": mean,
                      "ci_low": lo, "ci_high": hi, "train_samples": int(g["train_samples"].median())})
     summary = pd.DataFrame(rows)
-    write_table(summary, run_dir / "summary")
+    write_report_table(summary, run_dir / "summary")
 
     fig, ax = plt.subplots(figsize=(7, 4.6), constrained_layout=True)
     for critic in study["critics"]:
@@ -59,7 +60,7 @@ def write_critic_sweep_report(run_dir: str | Path) -> str:
 
     calib = table[(table["fraction"] == 1.0) & (table["seed"] == 0)]
     cal = calib.pivot_table(index="critic", columns="metric", values="value").reindex(study["calibration"])
-    write_table(cal.reset_index(), run_dir / "calibration")
+    write_report_table(cal.reset_index(), run_dir / "calibration")
     lines = _header(manifest, "Critic data-size study and calibration")
     lines += ["Fig. 3: each critic's mean absolute error against its own target (CRITIC: the future rollout "
               "error; H-CRITIC and EXACT-GP: future + history error) on samples of held-out H_critic "
@@ -88,7 +89,7 @@ def write_critic_sweep_report(run_dir: str | Path) -> str:
         k_rows = k_rows.assign(k=k_rows["metric"].str.split(":").str[0].str[1:].astype(int),
                                what=k_rows["metric"].str.split(":").str[1])
         kt = k_rows.pivot_table(index=["critic", "k"], columns="what", values="value").reset_index()
-        write_table(kt, run_dir / "k_sweep")
+        write_report_table(kt, run_dir / "k_sweep")
         lines += ["", "Neighbours per query (K) for the local-GP critics, same hyperparameters, all critic data, "
                   "seed 0 (the authors tried 100, 5 and 2 and ended at 3):", "",
                   "| critic | K | MAE own target (mm) | Spearman own target | Spearman future error |",
@@ -116,7 +117,7 @@ def write_action_changes_report(run_dir: str | Path) -> str:
     manifest = read_manifest(run_dir)
     table = read_table(run_dir / "samples")
     summary = changes_summary(table)
-    write_table(summary, run_dir / "summary")
+    write_report_table(summary, run_dir / "summary")
     fig, ax = plt.subplots(figsize=(7, 4.6), constrained_layout=True)
     for segment, label in (("future", "future segment (n steps)"), ("history", "past segment (n_h steps)")):
         s = summary[(summary["segment"] == segment) & (summary["n"] >= 20)]

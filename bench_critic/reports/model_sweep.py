@@ -11,9 +11,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from bench_critic.reports.intervals import mean_ci  # noqa: E402
+from bench_critic.reports.latex import write_report_table  # noqa: E402
 from bench_critic.tracking.atomic import atomic_write, atomic_write_text  # noqa: E402
 from bench_critic.tracking.rundir import read_manifest  # noqa: E402
-from bench_critic.tracking.tables import read_table, write_table  # noqa: E402
+from bench_critic.tracking.tables import read_table  # noqa: E402
 
 
 def summarize(table: pd.DataFrame) -> pd.DataFrame:
@@ -34,7 +35,7 @@ def write_model_sweep_report(run_dir: str | Path) -> str:
     manifest = read_manifest(run_dir)
     table = read_table(run_dir / "sweep")
     summary = summarize(table)
-    write_table(summary, run_dir / "summary")
+    write_report_table(summary, run_dir / "summary")
     baselines = table[~table["predictor"].isin(["model", "classifier"])]
     classifier = table[table["predictor"] == "classifier"]
     metrics = [m for m in summary["metric"].unique() if m.startswith("rollout_rmse_mm_h")]

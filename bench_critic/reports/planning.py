@@ -23,9 +23,10 @@ from matplotlib.patches import Circle, Polygon  # noqa: E402
 
 from bench_critic.reports.critics import _header, _save_fig  # noqa: E402
 from bench_critic.reports.intervals import bootstrap_mean_ci, wilson_ci  # noqa: E402
+from bench_critic.reports.latex import tex_escape, write_report_table  # noqa: E402
 from bench_critic.tracking.atomic import atomic_write, atomic_write_text  # noqa: E402
 from bench_critic.tracking.rundir import read_manifest  # noqa: E402
-from bench_critic.tracking.tables import read_table, write_table  # noqa: E402
+from bench_critic.tracking.tables import read_table  # noqa: E402
 
 FAILURES = ("collision", "drop", "overload", "limit", "missed_goal")
 WORKSPACE_COLOUR = "#fff4b8"
@@ -151,15 +152,6 @@ def _table1_markdown(summary: pd.DataFrame) -> list[str]:
     for name, fmt in TABLE_ROWS:
         lines.append(f"| {name} | " + " | ".join(fmt(r) for _, r in summary.iterrows()) + " |")
     return lines
-
-
-_TEX_ESCAPES = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_",
-                "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}"}
-
-
-def tex_escape(text: str) -> str:
-    """``text`` with LaTeX's special characters escaped (for a tabular cell)."""
-    return "".join(_TEX_ESCAPES.get(ch, ch) for ch in str(text))
 
 
 def table1_tex(summary: pd.DataFrame) -> str:
@@ -388,7 +380,7 @@ def write_planning_report(run_dir: str | Path) -> str:
     paths = _columns(read_table(run_dir / "paths"), PATH_COLUMNS, "paths")
     problems = read_problems(run_dir)
     summary = plan_summary(plans, rollouts, seed=int(manifest.get("seed", 0)))
-    write_table(summary, run_dir / "summary")
+    write_report_table(summary, run_dir / "summary")
     table = table1(summary)
     atomic_write(run_dir / "table1.csv", lambda p: table.to_csv(p, index=False))
     atomic_write_text(run_dir / "table1.tex", table1_tex(summary))
