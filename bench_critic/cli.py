@@ -220,6 +220,8 @@ def _cmd_cache(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
+    import shutil
+
     from bench_critic.experiments import get_kind
     from bench_critic.tracking.rundir import read_manifest
 
@@ -229,8 +231,12 @@ def _cmd_report(args: argparse.Namespace) -> int:
             print(f"bench-critic: error: {run_dir}: the run is not complete (status {manifest.get('status')!r})",
                   file=sys.stderr)
             return 1
-        get_kind(manifest["kind"]).report(run_dir)
-        print(f"{run_dir}: report rebuilt")
+        target = Path(run_dir)
+        if args.out:  # the stored results copied (cells and recording left behind), the report built there
+            target = Path(args.out) / Path(run_dir).resolve().name if len(args.run_dirs) > 1 else Path(args.out)
+            shutil.copytree(run_dir, target, dirs_exist_ok=True, ignore=shutil.ignore_patterns("cells", "*.rrd"))
+        get_kind(manifest["kind"]).report(target)
+        print(f"{run_dir}: report rebuilt{f' in {target}' if args.out else ''}")
     return 0
 
 
@@ -264,6 +270,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "finished cells")
     p = sub.add_parser("report", help="rebuild the reports of finished runs from their stored tables")
     p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
+    p.add_argument("--out", default=None, help="build the reports there (one sub-directory per run when several)")
     p.set_defaults(func=_cmd_report)
     p = sub.add_parser("replay", help="open a run's recording in the Rerun viewer (and print the command)")
     p.add_argument("run_dir", metavar="RUN_DIR")

@@ -97,5 +97,9 @@ def test_the_readme_main_command_makes_a_complete_run(quick_cache, quick_data, t
     assert manifest["status"] == "complete" and "classifier" in manifest["cache_keys"]
     assert manifest["git"]["commit"] and manifest["packages"]["rerun-sdk"]
     assert main(["report", str(out)]) == 0  # rebuilt from the stored tables alone
+    table1 = (out / "table1.md").read_text()
+    assert main(["report", str(out), "--out", str(tmp_path / "elsewhere")]) == 0
+    assert (tmp_path / "elsewhere" / "table1.md").read_text() == table1
+    assert not (tmp_path / "elsewhere" / "cells").exists()
     assert main(["replay", str(out), "--print-only"]) == 0
     assert str(out / "recording.rrd") in capsys.readouterr().out
