@@ -1,7 +1,7 @@
 # The paper's Table I and Fig. 7: five random goals in the workspace, each with random obstacles;
 # STANDARD against H-CRITIC. To make the model's errors larger, as the paper does, the transition model
-# is trained on only 1 % of H_model and the critic on 20 % of H_critic. Each variant plans twice per goal
-# (at least), each plan rolled out 10 times.
+# is trained on only 1 % of H_model and the critic on 20 % of H_critic. Each variant plans four times per
+# goal (the paper: twice), each plan rolled out 10 times.
 name: five_goals
 description: Five random goals with random obstacles, 1 % model data (paper Table I, Fig. 7).
 kind: planning
@@ -16,7 +16,8 @@ critics:
   data_fraction: 0.2
 planning:
   variants: [STANDARD, H-CRITIC]
-  seeds: 2
+  # The paper planned twice per goal; four plans per goal and variant give the intervals something to count.
+  seeds: 4
   rollouts: 10
   # Goals drawn from the workspace estimate (their whole disc inside it), at least 8 mm from the grasp
   # and apart from each other; six 1 mm discs per goal anywhere in the workspace but off the goal region.
@@ -56,6 +57,6 @@ profiles:
     critics:
       samples: 100000
     planning:
-      seeds: 4
+      seeds: 8
       planner:
         iterations: 20000

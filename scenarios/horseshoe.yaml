@@ -11,7 +11,9 @@ data:
   max_steps: 1000
 planning:
   variants: [STANDARD, CRITIC, H-CRITIC, EXACT-GP, ENSEMBLE, MC-DROPOUT]
-  seeds: 5
+  # Ten plans per variant: the paper's success rates rest on very few plans, and rollouts of one plan
+  # are correlated, so the plans are what the intervals count.
+  seeds: 10
   rollouts: 10
   # Our hand's workspace is about 32 x 18 mm (results/collect/horseshoe-default/workspace.png), smaller
   # than the authors' Gazebo hand's: the goal (planned to 2.5 mm, reached within 4 mm -- the authors
@@ -58,6 +60,6 @@ profiles:
     critics:
       samples: 100000
     planning:
-      seeds: 10
+      seeds: 20
       planner:
         iterations: 20000
