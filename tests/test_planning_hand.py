@@ -103,3 +103,18 @@ def test_the_readme_main_command_makes_a_complete_run(quick_cache, quick_data, t
     assert not (tmp_path / "elsewhere" / "cells").exists()
     assert main(["replay", str(out), "--print-only"]) == 0
     assert str(out / "recording.rrd") in capsys.readouterr().out
+
+
+def test_the_five_goals_scenario_poses_separated_valid_goals(quick_data):
+    sc = load_scenario(SCENARIOS / "five_goals.yaml", "quick")
+    problems = build_problems(sc, quick_data[0])
+    spec = sc.planning.random_goals
+    assert len(problems) == spec.count
+    centres = np.array([p.goal_center for p in problems])
+    assert min(np.linalg.norm(a - b) for i, a in enumerate(centres) for b in centres[i + 1:]) >= 2 * spec.success_radius
+    for p in problems:
+        assert len(p.obstacles) == spec.obstacles
+        assert np.linalg.norm(p.goal_center - p.start[:2]) >= spec.min_start_distance_mm
+        assert p.valid_positions(p.goal_center[None])[0]
+    again = build_problems(sc, quick_data[0])  # seeded: the same goals and obstacles
+    assert [q.spec() for q in again] == [q.spec() for q in problems]
