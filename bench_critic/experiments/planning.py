@@ -220,8 +220,8 @@ def run(sc: Scenario, run_dir: RunDir, cache_root: str | Path, executor: Executo
         problems = setup.problems
     run_dir.record(cache_keys={**setup.critics.keys, "classifier": setup.classifier.info.get("key")},
                    start_state=problems[0].start.tolist())
-    atomic_write_text(run_dir.path / "problem.json",
-                      json.dumps({"problems": [p.spec(g) for g, p in enumerate(problems)]}, indent=1))
+    specs = [p.spec(g) for g, p in enumerate(problems)]  # what reports and the recording draw
+    atomic_write_text(run_dir.path / "problem.json", json.dumps({"problems": specs}, indent=1))
     todo = cells(sc, cache_root, len(problems))
     out: dict[str, list[dict]] = {"plans": [], "rollouts": [], "paths": []}
     with run_dir.stage("plan_and_roll_out"):
@@ -235,8 +235,8 @@ def run(sc: Scenario, run_dir: RunDir, cache_root: str | Path, executor: Executo
     with run_dir.stage("recording"):
         from bench_critic.tracking.recording import write_recording
 
-        write_recording(run_dir.path / "recording.rrd", [p.spec(g) for g, p in enumerate(problems)],
-                        tables["plans"], tables["paths"], recording_id=f"{sc.name}-{sc.digest()}")
+        write_recording(run_dir.path / "recording.rrd", specs, tables["plans"], tables["paths"],
+                        recording_id=f"{sc.name}-{sc.digest()}")
     with run_dir.stage("report"):
         report(run_dir.path)
     return tables

@@ -23,6 +23,11 @@ import numpy as np
 from bench_critic.critics.algorithm1 import make_queries
 
 
+def path_length_mm(states: np.ndarray) -> float:
+    """Length (mm) of the polyline through the positions of ``states`` (T + 1, D)."""
+    return float(np.linalg.norm(np.diff(np.asarray(states)[:, :2], axis=0), axis=1).sum())
+
+
 class PathLength:
     """STANDARD: minimize the planned path's length (mm)."""
 
@@ -31,7 +36,7 @@ class PathLength:
     monotone = True
 
     def edge(self, states, actions, durations, histories, trajectories: list[np.ndarray]) -> np.ndarray:
-        return np.array([np.linalg.norm(np.diff(t[:, :2], axis=0), axis=1).sum() for t in trajectories])
+        return np.array([path_length_mm(t) for t in trajectories])
 
     def accumulate(self, parent_cost, edge_cost, parent_depth) -> np.ndarray:
         return np.asarray(parent_cost) + np.asarray(edge_cost)

@@ -32,6 +32,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from bench_critic.planning.config import PlannerConfig
+from bench_critic.planning.costs import path_length_mm
 from bench_critic.planning.problem import Problem
 
 
@@ -163,25 +164,19 @@ class Planner:
         w = np.ones(self.dim)
         w[2:] = config.load_weight_mm_per_n
         self._metric_weight = w
+        self._queries_critic = int(getattr(cost, "critic", None) is not None)  # one critic query per new edge
 
     # ------------------------------------------------------------------ helpers
     def _goal_gap(self, xy) -> np.ndarray:
         return np.maximum(self.problem.goal_distance(xy) - self.problem.goal_radius, 0.0)
 
     def _propagate(self, state: np.ndarray, actions: np.ndarray, steps: int, stats: PlanStats) -> np.ndarray:
-        """Every action held for ``steps`` steps from ``state``: (K, steps + 1, D)."""
+        """Every action held for ``steps`` steps from ``state``, in one batched rollout: (K, steps + 1, D)."""
         held = np.repeat(actions[:, None, :], steps, axis=1)
         starts = np.repeat(state[None], len(actions), axis=0)
-        if self.config.batch:
-            stats.model_calls += steps
-            stats.model_transitions += len(actions) * steps
-            return self.dynamics.rollout(starts, held)
-        out = []
-        for k in range(len(actions)):
-            stats.model_calls += steps
-            stats.model_transitions += steps
-            out.append(self.dynamics.rollout(starts[k:k + 1], held[k:k + 1]))
-        return np.concatenate(out)
+        stats.model_calls += steps
+        stats.model_transitions += len(actions) * steps
+        return self.dynamics.rollout(starts, held)
 
     def _candidates(self, tree: _Tree, node: int, rng: np.random.Generator, stats: PlanStats) -> _Candidates:
         cfg = self.config
@@ -278,7 +273,7 @@ class Planner:
             hist = tree.history[node][None] if n_h else None
             edge = float(self.cost.edge(tree.state[node][None], c.actions[k][None], np.array([dur]), hist,
                                         [edge_states])[0])
-            stats.critic_calls += int(self.cost.name != "STANDARD")
+            stats.critic_calls += self._queries_critic
             cost = float(self.cost.accumulate(tree.cost[node], edge, tree.depth[node]))
             end = edge_states[-1]
             gap = float(self._goal_gap(end[:2]))
@@ -286,7 +281,7 @@ class Planner:
             if f >= best:
                 stats.pruned += 1
                 continue
-            length = tree.length[node] + float(np.linalg.norm(np.diff(edge_states[:, :2], axis=0), axis=1).sum())
+            length = tree.length[node] + path_length_mm(edge_states)
             values = dict(state=end, parent=node, action=c.actions[k], duration=dur, edge_cost=edge, cost=cost,
                           length=length, depth=tree.depth[node] + 1, f=f, goal_gap=gap, edge_states=edge_states)
             if n_h:

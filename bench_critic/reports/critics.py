@@ -26,6 +26,13 @@ def _header(manifest: dict, title: str) -> list[str]:
             f"{' (dirty)' if git.get('dirty') else ''}.", ""]
 
 
+def _write_report(run_dir: Path, lines: list[str]) -> str:
+    """Write ``lines`` as ``run_dir/report.md`` (atomically) and return the markdown."""
+    md = "\n".join(lines)
+    atomic_write_text(run_dir / "report.md", md)
+    return md
+
+
 def _save_fig(fig, path: Path) -> None:
     atomic_write(path, lambda p: fig.savefig(p, dpi=110, format="png"))
     plt.close(fig)
@@ -104,9 +111,7 @@ def write_critic_sweep_report(run_dir: str | Path) -> str:
               "What this does not show: K, the kernel and the hyperparameter subsample were not tuned per "
               "fraction; one transition model; the critics' value for planning is the planner's to show.", "",
               "![Fig. 3](fig3.png)", ""]
-    md = "\n".join(lines)
-    atomic_write_text(run_dir / "report.md", md)
-    return md
+    return _write_report(run_dir, lines)
 
 
 def write_action_changes_report(run_dir: str | Path) -> str:
@@ -140,9 +145,7 @@ def write_action_changes_report(run_dir: str | Path) -> str:
     lines += ["", "What this does not show: more changes go with longer segments in the future case (n is "
               "drawn per sample), so part of the trend is length; the 'mean n' column shows how much.", "",
               "![Fig. 2b](fig2b.png)", ""]
-    md = "\n".join(lines)
-    atomic_write_text(run_dir / "report.md", md)
-    return md
+    return _write_report(run_dir, lines)
 
 
 def _binned(t: pd.DataFrame, column: str, cell: float, min_samples: int):
@@ -202,6 +205,4 @@ def write_critic_map_report(run_dir: str | Path) -> str:
     lines += ["", "Inner / outer half: samples nearer / farther from the workspace's centre than the median. "
               "The paper found low error inside the workspace and high on its margins.", "",
               "![Fig. 5](fig5.png)", ""]
-    md = "\n".join(lines)
-    atomic_write_text(run_dir / "report.md", md)
-    return md
+    return _write_report(run_dir, lines)

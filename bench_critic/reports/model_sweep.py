@@ -10,9 +10,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from bench_critic.reports.critics import _write_report  # noqa: E402
 from bench_critic.reports.intervals import mean_ci  # noqa: E402
 from bench_critic.reports.latex import write_report_table  # noqa: E402
-from bench_critic.tracking.atomic import atomic_write, atomic_write_text  # noqa: E402
+from bench_critic.tracking.atomic import atomic_write  # noqa: E402
 from bench_critic.tracking.rundir import read_manifest  # noqa: E402
 from bench_critic.tracking.tables import read_table  # noqa: E402
 
@@ -105,6 +106,4 @@ def write_model_sweep_report(run_dir: str | Path) -> str:
               "What this does not show: one network size and training recipe (not tuned per fraction); "
               "RMSE is dominated by the hand's rare snap-through events; a few seeds only.", "",
               "![Fig. 2a](fig2a.png)", ""]
-    md = "\n".join(lines)
-    atomic_write_text(run_dir / "report.md", md)
-    return md
+    return _write_report(run_dir, lines)

@@ -21,7 +21,7 @@ import pandas as pd  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.patches import Circle, Polygon  # noqa: E402
 
-from bench_critic.reports.critics import _header, _save_fig  # noqa: E402
+from bench_critic.reports.critics import _header, _save_fig, _write_report  # noqa: E402
 from bench_critic.reports.intervals import bootstrap_mean_ci, wilson_ci  # noqa: E402
 from bench_critic.reports.latex import tex_escape, write_report_table  # noqa: E402
 from bench_critic.tracking.atomic import atomic_write, atomic_write_text  # noqa: E402
@@ -411,6 +411,4 @@ def write_planning_report(run_dir: str | Path) -> str:
               "(yellow), obstacles grey, goal magenta (success radius dashed), start white (paper Figs. 4, 7):", "",
               "![plans](plans.png)", "", "![success rate](success.png)", "", "## What this does not show", "",
               *_caveats(summary, plans, rollouts), ""]
-    md = "\n".join(lines)
-    atomic_write_text(run_dir / "report.md", md)
-    return md
+    return _write_report(run_dir, lines)
