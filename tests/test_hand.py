@@ -1,14 +1,21 @@
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from bench_critic.data.policy import PolicyConfig, random_actions
 from bench_critic.hand.config import HandConfig, VariationConfig
 from bench_critic.hand.hand import CompliantHand, Failure
+from bench_critic.hand.spec import HANDS
+
+REFERENCE = Path(__file__).parent / "data" / "rigid_palm_v1_reference.npz"
+# Per design: the narrowest one-in/one-out arc width (mm) its geometry must give.
+MIN_ARC_WIDTH = {"padded": 55.0, "rigid-palm": 30.0}
 
 
-@pytest.fixture(scope="module")
-def hand():
-    with CompliantHand(HandConfig(), seed=0) as h:
+@pytest.fixture(scope="module", params=sorted(HANDS))
+def hand(request):
+    with CompliantHand(HandConfig(model=request.param), seed=0) as h:
         yield h
 
 
@@ -19,8 +26,9 @@ def roll(hand, action, n, seed=1):
 
 def test_grasp_forms_a_stable_hold(hand):
     s = hand.reset(1)
-    assert s.shape == (4,)
-    assert -90 < s[1] < -70 and abs(s[0]) < 1.0  # held between the fingertips, centred
+    assert s.shape == (hand.spec.state_dim,)
+    start_y = hand.config.grasp.object_start_mm[1]
+    assert abs(s[1] - start_y) < 10 and abs(s[0]) < 1.0  # held between the fingertips, centred
     assert 3.0 < s[2] < 7.0 and abs(s[2] - s[3]) < 0.5  # symmetric tendon loads near the grasp load
 
 
@@ -36,7 +44,7 @@ def test_one_in_one_out_rolls_the_object_along_a_curved_arc(hand):
     right = roll(hand, (1.0, -1.0), 300).states
     left = roll(hand, (-1.0, 1.0), 300).states
     width = right[:, 0].max() - left[:, 0].min()
-    assert width > 30.0  # tens of mm wide
+    assert width > MIN_ARC_WIDTH[hand.config.model]  # tens of mm wide
     assert right[:, 0].max() > 12 and left[:, 0].min() < -12  # both ways, about symmetric
     assert abs(right[:, 0].max() + left[:, 0].min()) < 3.0
     # curved, not straight: the ends of the arc sit well above its bottom
@@ -174,3 +182,38 @@ def test_step_after_a_failure_or_before_reset_is_an_error():
         assert traj.failure is not Failure.NONE
         with pytest.raises(RuntimeError, match="failure"):
             h.step((0.0, 0.0))
+
+
+def test_the_rigid_palm_hand_reproduces_its_first_version_bit_for_bit():
+    """Recorded with the first hand (HAND_MODEL_VERSION 1, commit 3068019) before the second was added."""
+    ref = np.load(REFERENCE)
+    actions = random_actions(PolicyConfig(), 200, np.random.default_rng(3))
+    with CompliantHand(HandConfig(model="rigid-palm"), seed=7) as h:
+        h.reset(11)
+        traj = h.rollout(actions)
+    assert traj.failure.value == str(ref["failure"])
+    assert np.array_equal(traj.states, ref["states"])
+
+
+def test_a_slow_slide_out_is_a_drop():
+    """Opening both fingers slowly: the object slides out below the fingertips and the episode ends in a drop."""
+    with CompliantHand(HandConfig(), seed=0) as h:
+        h.reset(1)
+        traj = h.rollout(np.tile((-0.2, -0.2), (1000, 1)))
+    assert traj.failure is Failure.DROP
+    steps = np.hypot(*np.diff(traj.states[:, :2], axis=0).T)
+    assert steps.max() < 6.0  # no single step falls as far as the fall rule's threshold: another rule fired
+    assert traj.states[-1, 1] < traj.states[0, 1] - 5
+
+
+def test_an_unknown_hand_model_is_refused_with_the_registered_names():
+    with pytest.raises(ValueError, match="padded.*rigid-palm"):
+        HandConfig(model="three-finger")
+
+
+def test_a_design_fills_the_fields_a_config_leaves_out():
+    rigid = HandConfig.model_validate({"model": "rigid-palm", "grasp": {"grasp_load_n": 5.0}})
+    assert rigid.params.pivot_x_mm == 30.0 and not rigid.params.palm_pad  # the design's values
+    assert rigid.grasp.grasp_load_n == 5.0  # the scenario's override
+    assert rigid.grasp.object_start_mm == (0.0, -80.0)
+    assert HandConfig().params.palm_pad and HandConfig().design.version >= 2

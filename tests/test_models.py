@@ -47,17 +47,27 @@ def _position_and_load_rmse(pred, truth):
     return np.hypot(r[0], r[1]), np.hypot(r[2], r[3])
 
 
-def test_one_step_error_beats_predictors_that_know_no_dynamics(data, single):
+def test_one_step_error_beats_predicting_no_change(data, single):
     ds, _, _, held_out = data
     tr = regular_transitions(ds.subset(held_out))
     pos, load = _position_and_load_rmse(single.predict(tr.states, tr.actions), tr.next_states)
-    for name, pred in baseline_predictions(tr).items():
-        base_pos, base_load = _position_and_load_rmse(pred, tr.next_states)
-        # on held-out episodes the learned model beats either predictor, in position and in load. The
-        # margin is small at the quick size (~0.94 of the baselines; ~0.76 at the default size): snap-
-        # through events the 4-D state cannot foresee dominate the RMSE of every predictor.
-        assert pos < 0.97 * base_pos, name
-        assert load < 0.9 * base_load, name
+    base_pos, base_load = _position_and_load_rmse(baseline_predictions(tr)["zero-change"], tr.next_states)
+    # On held-out episodes of the smooth (padded) hand the learned model clearly beats standing still, in
+    # position and in load (the issue's learnability goal is <= 0.5 at the default size; the quick
+    # profile trains on ~25 short episodes).
+    assert pos < 0.6 * base_pos
+    assert load < 0.6 * base_load
+
+
+def test_constant_velocity_is_a_strong_predictor_the_4d_state_cannot_use(data, single):
+    """The smooth hand moves quasi-statically, so repeating the last step predicts well; the paper's 4-D
+    state (position, loads) carries no velocity, so the model cannot match it. Recorded, not hidden."""
+    ds, _, _, held_out = data
+    tr = regular_transitions(ds.subset(held_out))
+    pos, _ = _position_and_load_rmse(single.predict(tr.states, tr.actions), tr.next_states)
+    cv_pos, _ = _position_and_load_rmse(baseline_predictions(tr)["constant-velocity"], tr.next_states)
+    zero_pos, _ = _position_and_load_rmse(baseline_predictions(tr)["zero-change"], tr.next_states)
+    assert cv_pos < pos < zero_pos
 
 
 def test_open_loop_error_accumulates_with_the_horizon(data, single):

@@ -10,10 +10,13 @@ import pandas as pd
 from bench_critic.data.config import DataConfig
 from bench_critic.data.policy import random_actions
 from bench_critic.hand.config import HandConfig
-from bench_critic.hand.hand import STATE_NAMES, CompliantHand, Failure
+from bench_critic.hand.hand import CompliantHand, Failure
+from bench_critic.hand.spec import TWO_FINGER_SPEC
 from bench_critic.seeding import stream
 
-ACTION_NAMES = ("u_left", "u_right")
+# The columns follow the spec that every registered hand shares (bench_critic/hand/spec.py).
+STATE_NAMES = TWO_FINGER_SPEC.state_names
+ACTION_NAMES = TWO_FINGER_SPEC.action_names
 NEXT_NAMES = tuple(f"next_{n}" for n in STATE_NAMES)
 COLUMNS = ("episode", "step", *STATE_NAMES, *ACTION_NAMES, *NEXT_NAMES, "failure", "fail_label")
 FAILURE_KINDS = tuple(f.value for f in Failure)

@@ -28,12 +28,12 @@ from bench_critic.data.episodes import (
     ACTION_NAMES,
     COLUMNS,
     NEXT_NAMES,
+    STATE_NAMES,
     EpisodeTask,
     quasi_static_arcs,
     run_episode,
 )
 from bench_critic.executors import Executor, SerialExecutor
-from bench_critic.hand.hand import HAND_MODEL_VERSION, STATE_NAMES
 from bench_critic.hashing import config_hash
 from bench_critic.scenario import Scenario
 from bench_critic.seeding import generator
@@ -46,7 +46,8 @@ FORMAT_VERSION = 1
 
 def data_key(scenario: Scenario) -> str:
     """Cache key of the scenario's episodes."""
-    return config_hash({"format": FORMAT_VERSION, "hand_model": HAND_MODEL_VERSION,
+    design = scenario.hand.design
+    return config_hash({"format": FORMAT_VERSION, "hand_model": [design.name, design.version],
                         "pybullet": _version("pybullet"), "numpy": _version("numpy"), "seed": scenario.seed,
                         "hand": scenario.hand.model_dump(mode="json"),
                         "collection": scenario.data.collection_key()})

@@ -25,10 +25,10 @@ import pandas as pd
 
 from bench_critic.critics.registry import CriticContext, make_critic
 from bench_critic.critics.setup import CriticSetup, prepare
+from bench_critic.data.episodes import STATE_NAMES
 from bench_critic.data.store import Dataset, data_key, split_episodes
 from bench_critic.evaluation.rollouts import roll_out
 from bench_critic.executors import Executor
-from bench_critic.hand.hand import STATE_NAMES
 from bench_critic.models.fitting import failure_classifier, transition_model
 from bench_critic.planning.config import GoalSpec, PlanningConfig
 from bench_critic.planning.costs import CriticCost, make_cost

@@ -3,7 +3,8 @@
 Frame: the palm at the origin, fingers hanging along -y, gravity along -y, all motion in the x-y plane.
 The hand is one fixed-base multibody (palm + four revolute links: left proximal, left distal, right
 proximal, right distal) so that one call reads and one call drives all four joints every physics step.
-The object is a cylinder on a planar chain (prismatic x, prismatic y, revolute z) with near-massless,
+With ``palm_pad`` the rigid palm gives way to a fifth link, a spring-loaded pad on a prismatic joint along
+y (its spring is applied with the tendon law, every physics step). The object is a cylinder on a planar chain (prismatic x, prismatic y, revolute z) with near-massless,
 non-colliding intermediate links, so it moves in the finger plane only.
 """
 
@@ -32,6 +33,7 @@ class Bodies:
     obj: int
     finger_joints: tuple[int, int, int, int]  # left prox, left dist, right prox, right dist
     object_joints: tuple[int, int, int]  # x slider, y slider, rotation
+    pad_joint: int | None = None  # the palm pad's slider (travel up from its rest, m), if it has one
 
 
 def build_scene(client, params: HandParams, control_dt: float, solver_iterations: int,
@@ -63,7 +65,15 @@ def build_scene(client, params: HandParams, control_dt: float, solver_iterations
                               jointLowerLimit=_lower_limit(params, link), jointUpperLimit=upper_limits[link % 2])
     client.changeDynamics(hand, -1, lateralFriction=params.finger_friction)
     client.changeDynamics(obj, 2, lateralFriction=params.object_friction)
-    return Bodies(hand=hand, obj=obj, finger_joints=(0, 1, 2, 3), object_joints=(0, 1, 2))
+    pad = None
+    if params.palm_pad:
+        pad = 4
+        client.changeDynamics(hand, pad, lateralFriction=params.pad_friction, jointLowerLimit=0.0,
+                              jointUpperLimit=params.pad_travel_mm * MM)
+    if params.object_drag_ns_per_m > 0:  # viscous drag on the planar motion (x and y sliders)
+        for link in (0, 1):
+            client.changeDynamics(obj, link, jointDamping=params.object_drag_ns_per_m)
+    return Bodies(hand=hand, obj=obj, finger_joints=(0, 1, 2, 3), object_joints=(0, 1, 2), pad_joint=pad)
 
 
 def _lower_limit(params: HandParams, link: int) -> float:
@@ -82,30 +92,53 @@ def _build_hand(client, params: HandParams) -> int:
     l1 = params.proximal_length_mm * MM
     l2 = params.distal_length_mm * MM
     px = params.pivot_x_mm * MM
-    # The palm pad fills the space between the finger bases down to ``palm_face_mm``; the hand has no
-    # self-collision, so only the object touches it. Closing both fingers pins the object against it.
-    face = params.palm_face_mm * MM
-    half_w = params.palm_half_width_mm * MM
-    palm = client.createCollisionShape(p.GEOM_BOX, halfExtents=(half_w, -face / 2, 20 * MM),
-                                       collisionFramePosition=(0.0, face / 2, 0.0))
+    palm = -1  # with a pad, the pad is the only palm the object meets
+    if not params.palm_pad:
+        # The rigid palm fills the space between the finger bases down to ``palm_face_mm``; the hand has
+        # no self-collision, so only the object touches it. Closing both fingers pins the object against it.
+        face = params.palm_face_mm * MM
+        half_w = params.palm_half_width_mm * MM
+        palm = client.createCollisionShape(p.GEOM_BOX, halfExtents=(half_w, -face / 2, 20 * MM),
+                                           collisionFramePosition=(0.0, face / 2, 0.0))
     prox = _capsule(client, r, l1)
     dist = _capsule(client, r, l2)
+    links = {
+        "masses": [params.proximal_mass_kg, params.distal_mass_kg] * 2,
+        "shapes": [prox, dist, prox, dist],
+        "positions": [(-px, 0.0, 0.0), (0.0, -l1, 0.0), (px, 0.0, 0.0), (0.0, -l1, 0.0)],
+        "inertial": [(0.0, -l1 / 2, 0.0), (0.0, -l2 / 2, 0.0)] * 2,
+        "parents": [0, 1, 0, 3],
+        "types": [p.JOINT_REVOLUTE] * 4,
+        # Positive angles close both fingers: the left finger turns about +z, the right about -z.
+        "axes": [(0.0, 0.0, 1.0), (0.0, 0.0, 1.0), (0.0, 0.0, -1.0), (0.0, 0.0, -1.0)],
+    }
+    if params.palm_pad:
+        # The pad's joint frame is its axis at rest; positive travel moves it up, toward the pivots.
+        pad_r = params.pad_radius_mm * MM
+        pad = client.createCollisionShape(p.GEOM_CYLINDER, radius=pad_r, height=params.object_length_mm * MM)
+        links["masses"].append(params.pad_mass_kg)
+        links["shapes"].append(pad)
+        links["positions"].append((0.0, params.pad_face_mm * MM + pad_r, 0.0))
+        links["inertial"].append((0.0, 0.0, 0.0))
+        links["parents"].append(0)
+        links["types"].append(p.JOINT_PRISMATIC)
+        links["axes"].append((0.0, 1.0, 0.0))
+    n = len(links["masses"])
     # Link frames sit on the joints; each link's centre of mass is the capsule centre.
     return client.createMultiBody(
         baseMass=0.0,
         baseCollisionShapeIndex=palm,
         basePosition=(0.0, 0.0, 0.0),
-        linkMasses=[params.proximal_mass_kg, params.distal_mass_kg] * 2,
-        linkCollisionShapeIndices=[prox, dist, prox, dist],
-        linkVisualShapeIndices=[-1] * 4,
-        linkPositions=[(-px, 0.0, 0.0), (0.0, -l1, 0.0), (px, 0.0, 0.0), (0.0, -l1, 0.0)],
-        linkOrientations=[(0.0, 0.0, 0.0, 1.0)] * 4,
-        linkInertialFramePositions=[(0.0, -l1 / 2, 0.0), (0.0, -l2 / 2, 0.0)] * 2,
-        linkInertialFrameOrientations=[(0.0, 0.0, 0.0, 1.0)] * 4,
-        linkParentIndices=[0, 1, 0, 3],
-        linkJointTypes=[p.JOINT_REVOLUTE] * 4,
-        # Positive angles close both fingers: the left finger turns about +z, the right about -z.
-        linkJointAxis=[(0.0, 0.0, 1.0), (0.0, 0.0, 1.0), (0.0, 0.0, -1.0), (0.0, 0.0, -1.0)],
+        linkMasses=links["masses"],
+        linkCollisionShapeIndices=links["shapes"],
+        linkVisualShapeIndices=[-1] * n,
+        linkPositions=links["positions"],
+        linkOrientations=[(0.0, 0.0, 0.0, 1.0)] * n,
+        linkInertialFramePositions=links["inertial"],
+        linkInertialFrameOrientations=[(0.0, 0.0, 0.0, 1.0)] * n,
+        linkParentIndices=links["parents"],
+        linkJointTypes=links["types"],
+        linkJointAxis=links["axes"],
     )
 
 

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from bench_critic.hand.params import Fraction, HandParams, PositiveFloat, RelativeRanges, Strict
+from bench_critic.hand.spec import DEFAULT_HAND, HANDS, HandModel, SystemSpec, get_hand
 
 PositiveInt = Annotated[int, Field(gt=0)]
 
@@ -60,7 +61,8 @@ class GraspConfig(Strict):
     falls, 15 N is the overload.
     """
 
-    object_start_mm: tuple[float, float] = (0.0, -80.0)
+    # Between the fingertips of the T42-scale fingers, touching the palm pad's resting face.
+    object_start_mm: tuple[float, float] = (0.0, -100.0)
     grasp_load_n: PositiveFloat = 6.0
     close_rate_rad_per_s: PositiveFloat = 1.0
     hold_settle_s: PositiveFloat = 0.1
@@ -92,11 +94,49 @@ class FailureConfig(Strict):
         return self
 
 
-class HandConfig(Strict):
-    """Everything that determines one simulated hand's behaviour."""
+def _merge(base: dict, override: dict) -> dict:
+    out = dict(base)
+    for key, value in override.items():
+        out[key] = _merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
 
+
+class HandConfig(Strict):
+    """Everything that determines one simulated hand's behaviour.
+
+    ``model`` names a registered hand design (``bench_critic/hand/spec.py``); its values fill every field
+    the scenario leaves out, so ``hand: {model: rigid-palm, grasp: {grasp_load_n: 5}}`` is the first hand
+    with a lighter grasp.
+    """
+
+    model: str = DEFAULT_HAND
     params: HandParams = HandParams()
     variation: VariationConfig = VariationConfig()
     control: ControlConfig = ControlConfig()
     grasp: GraspConfig = GraspConfig()
     failure: FailureConfig = FailureConfig()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _fill_from_model(cls, data):
+        if not isinstance(data, dict):
+            return data
+        name = data.get("model", DEFAULT_HAND)
+        if not isinstance(name, str) or name not in HANDS:
+            return data  # the field validator names the problem
+        return _merge(HANDS[name].overrides, data)
+
+    @field_validator("model")
+    @classmethod
+    def _registered(cls, name: str) -> str:
+        get_hand(name)  # ValueError naming the registered hands
+        return name
+
+    @property
+    def design(self) -> HandModel:
+        """The registered hand design this config is an instance of."""
+        return get_hand(self.model)
+
+    @property
+    def spec(self) -> SystemSpec:
+        return self.design.spec

@@ -7,7 +7,8 @@ distal joints against their springs:
     tau_j = r_j T_i - k_j q_j - c_j dq_j
 
 applied with ``TORQUE_CONTROL`` before every ``stepSimulation`` -- the finger shape is never commanded,
-it adapts to contact (the T42's passive adaptation). The state is the object position (x, y) in mm in
+it adapts to contact (the T42's passive adaptation). A palm pad, where the design has one, is pushed
+down by its spring in the same call: f = -(f_0 + k_p s) - c_p ds for travel s above its rest. The state is the object position (x, y) in mm in
 the finger plane and the two measured tendon tensions (N), averaged over the end of the control period.
 """
 
@@ -28,14 +29,13 @@ from bench_critic.hand.build import MM, Bodies, build_scene
 from bench_critic.hand.config import HandConfig
 from bench_critic.hand.errors import GraspError
 from bench_critic.hand.params import HandParams, perturb
+from bench_critic.hand.spec import TWO_FINGER_SPEC
 from bench_critic.seeding import child_seed
 
-# Bump whenever a change to this package alters trajectories: it is part of every data cache key, so
-# datasets simulated by an older hand are never mistaken for current ones.
-HAND_MODEL_VERSION = 1
-STATE_DIM = 4
-ACTION_DIM = 2
-STATE_NAMES = ("x_mm", "y_mm", "load_left_n", "load_right_n")
+# Every registered hand design observes and acts through this spec (``bench_critic/hand/spec.py``); each
+# design's version, bumped whenever a change alters its trajectories, is part of every data cache key.
+STATE_DIM = TWO_FINGER_SPEC.state_dim
+ACTION_DIM = TWO_FINGER_SPEC.action_dim
 
 
 class Failure(enum.StrEnum):
@@ -99,6 +99,10 @@ class CompliantHand:
 
     def __init__(self, config: HandConfig, seed: int | np.random.SeedSequence = 0):
         self.config = config
+        self.spec = config.spec
+        if (self.spec.state_dim, self.spec.action_dim) != (STATE_DIM, ACTION_DIM):
+            raise ValueError(f"hand model {config.model!r}: this simulator drives {STATE_DIM}-D states and "
+                             f"{ACTION_DIM}-D actions, the spec says {self.spec.state_dim} and {self.spec.action_dim}")
         seq = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
         variation = config.variation
         if variation.enabled:
@@ -246,6 +250,7 @@ class CompliantHand:
         self._r = np.array([pr.proximal_pulley_mm, pr.distal_pulley_mm] * 2) * MM
         self._k = np.array([pr.spring_proximal_nm_per_rad, pr.spring_distal_nm_per_rad] * 2)
         self._c = np.array([pr.damping_proximal_nms_per_rad, pr.damping_distal_nms_per_rad] * 2)
+        self._pad = (pr.pad_preload_n, pr.pad_stiffness_n_per_m, pr.pad_damping_ns_per_m)
 
     def _run(self, a_from: np.ndarray, a_to: np.ndarray, substeps: int, average_last: int) -> np.ndarray:
         """Ramp the actuators from ``a_from`` to ``a_to`` over ``substeps`` physics steps.
@@ -258,6 +263,10 @@ class CompliantHand:
         cid = self._client._client
         get_states, set_control, step_sim = p.getJointStates, p.setJointMotorControlArray, p.stepSimulation
         hand, joints = b.hand, list(b.finger_joints)
+        pad = b.pad_joint is not None
+        if pad:
+            joints.append(b.pad_joint)
+            f0, kp, cp = self._pad
         kt, ra = self._kt, self._ra
         r0, r1, r2, r3 = (float(v) for v in self._r)
         k0, k1, k2, k3 = (float(v) for v in self._k)
@@ -271,19 +280,24 @@ class CompliantHand:
         sum_l = sum_r = 0.0
         start_avg = substeps - average_last
         for i in range(1, substeps + 1):
-            (q0, v0, _, _), (q1, v1, _, _), (q2, v2, _, _), (q3, v3, _, _) = get_states(hand, joints, cid)
+            js = get_states(hand, joints, cid)
+            (q0, v0, _, _), (q1, v1, _, _), (q2, v2, _, _), (q3, v3, _, _) = js[:4]
             tl = base_l + ramp_l * i - b0 * q0 - b1 * q1
             tr = base_r + ramp_r * i - b2 * q2 - b3 * q3
             if tl < 0.0:  # a tendon pulls, never pushes
                 tl = 0.0
             if tr < 0.0:
                 tr = 0.0
-            set_control(hand, joints, torque_ctrl, forces=(
+            forces = (
                 r0 * tl - k0 * q0 - c0 * v0,
                 r1 * tl - k1 * q1 - c1 * v1,
                 r2 * tr - k2 * q2 - c2 * v2,
                 r3 * tr - k3 * q3 - c3 * v3,
-            ), physicsClientId=cid)
+            )
+            if pad:
+                s_pad, v_pad = js[4][0], js[4][1]
+                forces = (*forces, -f0 - kp * s_pad - cp * v_pad)
+            set_control(hand, joints, torque_ctrl, forces=forces, physicsClientId=cid)
             step_sim(physicsClientId=cid)
             if i > start_avg:
                 sum_l += tl

@@ -24,19 +24,52 @@ class Strict(BaseModel):
 class HandParams(Strict):
     """The physical parameters of one hand (SI units unless the name says otherwise)."""
 
-    # Geometry: capsule fingers of 7 mm radius hanging from pivots 60 mm apart; a 25 mm cylinder fits
-    # between them with room to roll (prototype values that gave ~38 mm wide arcs).
-    pivot_x_mm: PositiveFloat = 30.0
-    proximal_length_mm: PositiveFloat = 60.0
-    distal_length_mm: PositiveFloat = 45.0
+    # Geometry at the Yale T42's scale: capsule fingers of 7 mm radius hanging from pivots 70 mm apart,
+    # 75 mm proximal and 55 mm distal links (the T42's phalanges are ~62 / 48 mm plus the base offset).
+    # At this scale one-in/one-out arcs are ~62 mm wide (HAND_NOTES, last section); the prototype's
+    # 60 / 45 mm fingers at +-30 mm (the ``rigid-palm`` hand) gave ~38 mm. A 25 mm cylinder fits between
+    # them with room to roll.
+    pivot_x_mm: PositiveFloat = 35.0
+    proximal_length_mm: PositiveFloat = 75.0
+    distal_length_mm: PositiveFloat = 55.0
     link_radius_mm: PositiveFloat = 7.0
     object_radius_mm: PositiveFloat = 12.5
     object_length_mm: PositiveFloat = 30.0
-    # The palm pad's lower face (y, negative: below the pivots) and half width. Closing both fingers
-    # squeezes the object ~15 mm up against it, where the loads build to an overload; it is narrow
-    # enough to leave the sideways arcs alone.
+    # The rigid palm (used when ``palm_pad`` is off): its lower face (y, negative: below the pivots) and
+    # half width. Closing both fingers squeezes the object ~15 mm up against it, where the loads build to
+    # an overload; it is narrow enough to leave the sideways arcs alone.
     palm_face_mm: Annotated[float, Field(lt=0)] = -52.0
     palm_half_width_mm: PositiveFloat = 8.0
+    # The compliant palm pad (the default). Without it the pinch of two distal links below the object's
+    # equator is unstable: the opening finger's contact reaches friction/normal = 1, slides, and the
+    # object is pulled up until the rigid palm stops it -- 2.96 % of steps jump > 1 mm and carry 86 % of
+    # the squared motion (HAND_NOTES). A spring-loaded pad turns that pull-in into a continuous,
+    # spring-balanced equilibrium: a cylinder (axis along z) on a prismatic joint along y, resting on its
+    # lower stop with its lowest face where it touches the object at the grasp (grasp start y + object
+    # radius), pushed down by a preload plus a linear spring over its travel.
+    palm_pad: bool = True
+    pad_radius_mm: PositiveFloat = 30.0
+    pad_face_mm: Annotated[float, Field(lt=0)] = -87.5
+    pad_travel_mm: PositiveFloat = 20.0
+    pad_mass_kg: PositiveFloat = 0.005
+    # 0.02 N keeps it on its stop against its own inertia. Stiffness, measured on 100 random episodes
+    # (seed 0, cap 1,000; drag 35): 150 N/m -> workspace 57 x 35 mm; 75 N/m -> 59 x 43 mm, 0.065 % of
+    # steps > 1 mm; 40 N/m (30 mm travel) -> 59 x 52 mm but 0.09 % > 1 mm and a 1.75 mm largest step.
+    # 75 N/m (1.5 N over the travel, below the tendon loads) lets the object rise along the palm far
+    # enough for a tall banana and still centres it.
+    pad_preload_n: Annotated[float, Field(ge=0)] = 0.02
+    pad_stiffness_n_per_m: PositiveFloat = 75.0
+    pad_damping_ns_per_m: Annotated[float, Field(ge=0)] = 0.5
+    # Low pad friction (Bullet multiplies it by the object's 1.0): the pad centres the object without
+    # holding it, so rolling between the fingers stays the fingers' doing.
+    pad_friction: PositiveFloat = 0.1
+    # Viscous drag on the object's planar motion (N s/m, Bullet's jointDamping on its x and y sliders):
+    # a quasi-static regulariser in the spirit of the Gazebo model's heavy joint damping (d = 6 against
+    # springs of 7). Measured with the 150 N/m pad on 100 random episodes: 20 N s/m leaves 0.13 % of steps
+    # above 1 mm (max 1.47 mm, slides down the outer margin at low load); 35 N/m none (max 0.95 mm), with
+    # the same workspace and throughput. Bullet applies it explicitly, stable below ~60 N s/m for a 30 g
+    # object at 1 ms steps (HAND_NOTES). 0 = no drag.
+    object_drag_ns_per_m: Annotated[float, Field(ge=0, le=60)] = 35.0
     # Lower stop of the proximal joints (rad, negative = bent outwards). A flexure-jointed T42 finger
     # yields outwards a little; with a hard stop at 0 the distal pinch self-locks (friction 1.0 exceeds
     # the wedge angle's tangent) and closing both never moves the object. Distal joints stop at 0.

@@ -8,7 +8,6 @@ import numpy as np
 import torch
 from torch import nn
 
-from bench_critic.hand.hand import ACTION_DIM, STATE_DIM
 from bench_critic.models.config import ClassifierConfig
 from bench_critic.models.nets import Standardizer, fold, mlp
 from bench_critic.models.train import TrainResult, train
@@ -18,6 +17,8 @@ from bench_critic.models.transition import (
     _read_meta,
     _read_weights,
     check_batch,
+    meta_dims,
+    net_dims,
     save_weights,
     torch_seed,
 )
@@ -26,14 +27,16 @@ from bench_critic.models.transition import (
 class FailureClassifier:
     """A folded network returning the failure logit; ``prob`` is its sigmoid."""
 
-    def __init__(self, net: nn.Sequential, config: ClassifierConfig, info: dict | None = None):
+    def __init__(self, net: nn.Sequential, config: ClassifierConfig, state_dim: int, info: dict | None = None):
         self.net = net.eval()
         self.config = config
         self.info = info or {}
+        self.state_dim = state_dim
+        self.action_dim = net_dims(net)[0] - state_dim
 
     def prob(self, states, actions) -> np.ndarray:
         """Failure probabilities (B,) for a batch of transitions."""
-        s, a = check_batch(states, actions)
+        s, a = check_batch(states, actions, self.state_dim, self.action_dim)
         x = torch.from_numpy(np.concatenate([s, a], axis=1).astype(np.float32))
         with torch.inference_mode():
             return torch.sigmoid(self.net(x)[:, 0]).double().numpy()
@@ -42,6 +45,7 @@ class FailureClassifier:
         directory = Path(directory)
         state = {k: v.detach().clone() for k, v in self.net.state_dict().items()}
         return save_weights(directory, state, {"kind": "classifier", "config": self.config.model_dump(mode="json"),
+                                               "state_dim": self.state_dim, "action_dim": self.action_dim,
                                                "info": self.info})
 
     @classmethod
@@ -49,12 +53,13 @@ class FailureClassifier:
         directory = Path(directory)
         meta = _read_meta(directory, "classifier")
         config = ClassifierConfig.model_validate(meta["config"])
-        net = mlp(STATE_DIM + ACTION_DIM, 1, config.hidden, config.layers, config.dropout)
+        state_dim, action_dim = meta_dims(meta)
+        net = mlp(state_dim + action_dim, 1, config.hidden, config.layers, config.dropout)
         try:
             net.load_state_dict(_read_weights(directory, meta))
         except RuntimeError as err:
             raise ModelFileError(f"{directory / WEIGHTS}: weights do not fit the described network: {err}") from None
-        return cls(net, config, meta.get("info", {}))
+        return cls(net, config, state_dim, meta.get("info", {}))
 
 
 def fit_classifier(train_xy: tuple[np.ndarray, np.ndarray, np.ndarray], val_xy: tuple[np.ndarray, ...],
@@ -75,7 +80,7 @@ def fit_classifier(train_xy: tuple[np.ndarray, np.ndarray, np.ndarray], val_xy: 
     x_std = Standardizer.fit(x)
     res = train(lambda: mlp(x.shape[1], 1, config.hidden, config.layers, config.dropout),
                 x_std.apply(x), y, x_std.apply(xv), yv, config.train, torch_seed(seed), loss_fn=loss)
-    return FailureClassifier(fold(res.net, x_std, None), config), res
+    return FailureClassifier(fold(res.net, x_std, None), config, state_dim=train_xy[0].shape[1]), res
 
 
 def roc_auc(scores: np.ndarray, labels: np.ndarray) -> float:

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from bench_critic.hand.hand import ACTION_DIM, STATE_DIM
+from bench_critic.hand.spec import TWO_FINGER_SPEC
 from bench_critic.models.config import TransitionConfig
 from bench_critic.models.nets import Standardizer, fold, mlp
 from bench_critic.models.train import TrainResult, train
@@ -31,19 +31,32 @@ class ModelFileError(ValueError):
     """A saved model is missing, corrupt or does not match its description."""
 
 
-def check_batch(states, actions) -> tuple[np.ndarray, np.ndarray]:
-    """``states`` (B, 4) and ``actions`` (B, 2) as float arrays, or a ValueError saying what is wrong."""
+def check_batch(states, actions, state_dim: int, action_dim: int) -> tuple[np.ndarray, np.ndarray]:
+    """``states`` (B, state_dim) and ``actions`` (B, action_dim) as float arrays, or a ValueError saying what is
+    wrong."""
     s = np.asarray(states, dtype=np.float64)
     a = np.asarray(actions, dtype=np.float64)
-    if s.ndim != 2 or s.shape[1] != STATE_DIM:
-        raise ValueError(f"states must have shape (B, {STATE_DIM}), got {s.shape}")
-    if a.ndim != 2 or a.shape[1] != ACTION_DIM or len(a) != len(s):
-        raise ValueError(f"actions must have shape ({len(s)}, {ACTION_DIM}), got {a.shape}")
+    if s.ndim != 2 or s.shape[1] != state_dim:
+        raise ValueError(f"states must have shape (B, {state_dim}), got {s.shape}")
+    if a.ndim != 2 or a.shape[1] != action_dim or len(a) != len(s):
+        raise ValueError(f"actions must have shape ({len(s)}, {action_dim}), got {a.shape}")
     if not (np.isfinite(s).all() and np.isfinite(a).all()):
         raise ValueError("states and actions must be finite (got NaN or inf)")
     if np.abs(a).max(initial=0.0) > 1.0:
         raise ValueError("actions must lie in [-1, 1]")
     return s, a
+
+
+def net_dims(net: nn.Module) -> tuple[int, int]:
+    """(input, output) sizes of a network of Linear layers."""
+    linears = [m for m in net.modules() if isinstance(m, nn.Linear)]
+    return linears[0].in_features, linears[-1].out_features
+
+
+def meta_dims(meta: dict) -> tuple[int, int]:
+    """(state, action) sizes a saved model describes (files from before the spec: the two-finger hand's)."""
+    return (int(meta.get("state_dim", TWO_FINGER_SPEC.state_dim)),
+            int(meta.get("action_dim", TWO_FINGER_SPEC.action_dim)))
 
 
 def torch_seed(seq: np.random.SeedSequence) -> int:
@@ -67,12 +80,17 @@ class FitReport:
 
 
 class TransitionModel:
-    """One or more folded networks mapping raw (state, action) to the raw state change."""
+    """One or more folded networks mapping raw (state, action) to the raw state change.
+
+    The state and action sizes are the networks' own (the system spec the data came from).
+    """
 
     def __init__(self, nets: list[nn.Sequential], config: TransitionConfig, info: dict | None = None):
         self.nets = nets
         self.config = config
         self.info = info or {}
+        n_in, self.state_dim = net_dims(nets[0])
+        self.action_dim = n_in - self.state_dim
         for net in nets:
             net.eval()
 
@@ -83,7 +101,7 @@ class TransitionModel:
     # ------------------------------------------------------------------ prediction
     def predict(self, states, actions) -> np.ndarray:
         """Next states (B, 4) for a batch; an ensemble predicts its members' mean."""
-        s, a = check_batch(states, actions)
+        s, a = check_batch(states, actions, self.state_dim, self.action_dim)
         x = torch.from_numpy(np.concatenate([s, a], axis=1).astype(np.float32))
         with torch.inference_mode():
             if len(self.nets) == 1:
@@ -94,7 +112,7 @@ class TransitionModel:
 
     def predict_members(self, states, actions) -> np.ndarray:
         """Each member's next states, (M, B, 4)."""
-        s, a = check_batch(states, actions)
+        s, a = check_batch(states, actions, self.state_dim, self.action_dim)
         x = torch.from_numpy(np.concatenate([s, a], axis=1).astype(np.float32))
         with torch.inference_mode():
             deltas = torch.stack([net(x) for net in self.nets])
@@ -126,27 +144,28 @@ class TransitionModel:
     def _rollout(self, start_states, action_sequences, mode: str, passes: int = 1) -> np.ndarray:
         s0 = np.asarray(start_states, dtype=np.float64)
         acts = np.asarray(action_sequences, dtype=np.float64)
-        if acts.ndim != 3 or acts.shape[2] != ACTION_DIM or acts.shape[0] != len(s0):
-            raise ValueError(f"action_sequences must have shape ({len(s0)}, T, {ACTION_DIM}), got {acts.shape}")
-        check_batch(s0, acts[:, 0] if acts.shape[1] else np.zeros((len(s0), ACTION_DIM)))
+        sd, ad = self.state_dim, self.action_dim
+        if acts.ndim != 3 or acts.shape[2] != ad or acts.shape[0] != len(s0):
+            raise ValueError(f"action_sequences must have shape ({len(s0)}, T, {ad}), got {acts.shape}")
+        check_batch(s0, acts[:, 0] if acts.shape[1] else np.zeros((len(s0), ad)), sd, ad)
         if not (np.isfinite(acts).all() and np.abs(acts).max(initial=0.0) <= 1.0):
             raise ValueError("action_sequences must be finite and lie in [-1, 1]")
         b, horizon = acts.shape[:2]
         copies = {"mean": 1, "members": len(self.nets), "mc": passes}[mode]
-        s = torch.from_numpy(np.broadcast_to(s0.astype(np.float32), (copies, b, STATE_DIM)).copy())
+        s = torch.from_numpy(np.broadcast_to(s0.astype(np.float32), (copies, b, sd)).copy())
         u = torch.from_numpy(acts.astype(np.float32))
-        out = torch.empty((copies, b, horizon + 1, STATE_DIM))
+        out = torch.empty((copies, b, horizon + 1, sd))
         out[:, :, 0] = s
         net0 = self.nets[0]
         with torch.inference_mode() if mode != "mc" else torch.no_grad():
             for t in range(horizon):
-                x = torch.cat([s, u[:, t].expand(copies, b, ACTION_DIM)], dim=2)
+                x = torch.cat([s, u[:, t].expand(copies, b, ad)], dim=2)
                 if mode == "mean":
                     delta = torch.stack([net(x[0]) for net in self.nets]).mean(dim=0)[None]
                 elif mode == "members":
                     delta = torch.stack([net(x[m]) for m, net in enumerate(self.nets)])
                 else:
-                    delta = net0(x.reshape(copies * b, -1)).reshape(copies, b, STATE_DIM)
+                    delta = net0(x.reshape(copies * b, -1)).reshape(copies, b, sd)
                 s = s + delta
                 out[:, :, t + 1] = s
         return out.double().numpy()
@@ -158,6 +177,7 @@ class TransitionModel:
         state = {f"m{m}.{k}": v.detach().clone() for m, net in enumerate(self.nets)
                  for k, v in net.state_dict().items()}
         return save_weights(directory, state, {"kind": "transition", "members": len(self.nets),
+                                               "state_dim": self.state_dim, "action_dim": self.action_dim,
                                                "config": self.config.model_dump(mode="json"), "info": self.info})
 
     @classmethod
@@ -167,9 +187,10 @@ class TransitionModel:
         meta = _read_meta(directory, "transition")
         config = TransitionConfig.model_validate(meta["config"])
         state = _read_weights(directory, meta)
+        state_dim, action_dim = meta_dims(meta)
         nets = []
         for m in range(int(meta["members"])):
-            net = mlp(STATE_DIM + ACTION_DIM, STATE_DIM, config.hidden, config.layers, config.dropout)
+            net = mlp(state_dim + action_dim, state_dim, config.hidden, config.layers, config.dropout)
             prefix = f"m{m}."
             try:
                 net.load_state_dict({k[len(prefix):]: v for k, v in state.items() if k.startswith(prefix)})

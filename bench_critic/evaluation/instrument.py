@@ -1,0 +1,99 @@
+"""Measuring the instrument: how smooth, learnable and wide the system under test is.
+
+A planning result is only as meaningful as the system it was measured on. These numbers go beside every
+collection report (``bench_critic/reports/collection.py``) and into the README:
+
+- smoothness: how much of the object's motion happens in large single steps (snaps, slips);
+- learnability: the default transition model's one-step error over that of predicting no change, on
+  held-out episodes, and its open-loop error over a plan-like horizon;
+- workspace: the 1st-99th percentile extent of the visited positions and whether the often-visited
+  cells form one connected region.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+from scipy import ndimage
+
+from bench_critic.data.store import Dataset
+from bench_critic.models.evaluate import regular_transitions, rollout_position_rmse, rollout_windows
+from bench_critic.seeding import generator
+
+LARGE_STEP_MM = 1.0
+
+
+def step_lengths(table: pd.DataFrame) -> np.ndarray:
+    """The object's displacement (mm) in each non-failing transition."""
+    ok = (table["failure"].astype(str) == "none").to_numpy()
+    t = table[ok]
+    return np.hypot((t["next_x_mm"] - t["x_mm"]).to_numpy(), (t["next_y_mm"] - t["y_mm"]).to_numpy())
+
+
+def smoothness(table: pd.DataFrame, large_mm: float = LARGE_STEP_MM) -> dict:
+    """Share of non-failing steps moving the object more than ``large_mm``, and what they carry."""
+    d = step_lengths(table)
+    if len(d) == 0:
+        raise ValueError("no non-failing transitions to measure smoothness on")
+    large = d > large_mm
+    sq = float(np.sum(d**2))
+    return {
+        "steps": int(len(d)),
+        "large_step_mm": large_mm,
+        "large_step_share": float(large.mean()),
+        "large_step_sq_share": float(np.sum(d[large] ** 2) / sq) if sq > 0 else 0.0,
+        "step_mm_median": float(np.median(d)),
+        "step_mm_p99": float(np.percentile(d, 99)),
+        "step_mm_p999": float(np.percentile(d, 99.9)),
+        "step_mm_max": float(d.max()),
+    }
+
+
+def workspace_extent(table: pd.DataFrame, cell_mm: float = 1.0, min_visits: int = 20) -> dict:
+    """The 1st-99th percentile width and height of the visited positions, and the region's connectivity.
+
+    Cells of ``cell_mm`` visited at least ``min_visits`` times are the often-visited region; it is
+    connected when one 8-connected component holds (nearly) all of them.
+    """
+    x, y = table["x_mm"].to_numpy(float), table["y_mm"].to_numpy(float)
+    (x1, x99), (y1, y99) = np.percentile(x, [1, 99]), np.percentile(y, [1, 99])
+    ix = np.floor((x - x.min()) / cell_mm).astype(int)
+    iy = np.floor((y - y.min()) / cell_mm).astype(int)
+    counts = np.zeros((ix.max() + 1, iy.max() + 1), dtype=int)
+    np.add.at(counts, (ix, iy), 1)
+    occupied = counts >= min_visits
+    labels, n = ndimage.label(occupied, structure=np.ones((3, 3)))
+    sizes = np.bincount(labels.ravel())[1:] if n else np.zeros(0)
+    largest = float(sizes.max() / sizes.sum()) if n else 0.0
+    return {
+        "width_mm": float(x99 - x1),
+        "height_mm": float(y99 - y1),
+        "x_mm_p1_p99": [float(x1), float(x99)],
+        "y_mm_p1_p99": [float(y1), float(y99)],
+        "cells": int(occupied.sum()),
+        "cell_mm": cell_mm,
+        "min_visits": min_visits,
+        "components": int(n),
+        "largest_component_share": largest,
+    }
+
+
+def learnability(model, held_out: Dataset, seed: int, horizon: int = 40, windows: int = 500) -> dict:
+    """One-step position RMSE of ``model`` over the zero-change predictor's, and the open-loop RMSE.
+
+    Both on ``held_out`` episodes (never seen in training); the windows are drawn from a seeded stream.
+    """
+    tr = regular_transitions(held_out)
+    pred = model.predict(tr.states, tr.actions)
+    err = lambda p: float(np.sqrt(np.mean(np.sum((p[:, :2] - tr.next_states[:, :2]) ** 2, axis=1))))  # noqa: E731
+    model_rmse, zero_rmse = err(pred), err(tr.states)
+    out = {"transitions": int(len(tr.states)), "one_step_position_rmse_mm": model_rmse,
+           "zero_change_position_rmse_mm": zero_rmse, "ratio_to_zero_change": model_rmse / zero_rmse}
+    try:
+        w = rollout_windows(held_out, horizon, windows, generator(seed, "instrument:windows"))
+    except ValueError:
+        return out  # no held-out episode is that long
+    rmse = rollout_position_rmse(model.rollout(w.starts, w.actions), w.truth)
+    out.update({"open_loop_horizon": horizon, "open_loop_windows": int(len(w.starts)),
+                "open_loop_position_rmse_mm": float(rmse[-1])})
+    return out
