@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 from bench_critic.hand.errors import GraspError
+from bench_critic.hand.spec import HANDS
 from bench_critic.scenario import PROFILES, ProfileNotDefined, ScenarioError, load_scenario
 
 DEFAULT_CACHE = Path(os.environ.get("BENCH_CRITIC_CACHE", ".cache/bench-critic"))
@@ -16,21 +17,23 @@ DEFAULT_CACHE = Path(os.environ.get("BENCH_CRITIC_CACHE", ".cache/bench-critic")
 
 def _cmd_validate(args: argparse.Namespace) -> int:
     failed = 0
+    hands = sorted(HANDS) if args.hand is None else [args.hand]
     for path in args.scenarios:
         profiles = PROFILES if args.profile is None else (args.profile,)
-        for profile in profiles:
-            try:
-                sc = load_scenario(path, profile)
-            except ProfileNotDefined:
-                if args.profile is None:  # checking every profile: only the defined ones count
-                    continue
-                raise
-            except ScenarioError as err:
-                print(f"bench-critic: error: {err}", file=sys.stderr)
-                failed += 1
-                break
-            print(f"{path} [{profile}]: ok  (name {sc.name}, seed {sc.seed}, {sc.data.episodes} episodes, "
-                  f"hash {sc.digest()})")
+        for hand in hands:
+            for profile in profiles:
+                try:
+                    sc = load_scenario(path, profile, hand=hand)
+                except ProfileNotDefined:
+                    if args.profile is None:  # checking every profile: only the defined ones count
+                        continue
+                    raise
+                except ScenarioError as err:
+                    print(f"bench-critic: error: {err} (hand {hand})", file=sys.stderr)
+                    failed += 1
+                    break
+                print(f"{path} [{hand}, {profile}]: ok  (name {sc.name}, seed {sc.seed}, {sc.data.episodes} "
+                      f"episodes, hash {sc.digest()})")
     return 2 if failed else 0
 
 
@@ -66,15 +69,21 @@ class _Progress:
             self.bar = None
 
 
+def _load(args: argparse.Namespace):
+    """The scenario of a work command, with ``--hand`` applied."""
+    return load_scenario(args.scenario, args.profile, hand=args.hand)
+
+
 def _cmd_collect(args: argparse.Namespace) -> int:
     from bench_critic.data.store import Collector
+    from bench_critic.evaluation.instrument import measure
     from bench_critic.executors import make_executor
     from bench_critic.reports.collection import write_collection_report
 
-    sc = load_scenario(args.scenario, args.profile)
+    sc = _load(args)
     executor_kind = args.executor or sc.execution.executor
     workers = args.workers or sc.execution.workers
-    out = Path(args.out) if args.out else Path("runs") / "collect" / f"{sc.name}-{sc.profile}"
+    out = Path(args.out) if args.out else Path("runs") / "collect" / f"{sc.name}-{sc.hand.model}-{sc.profile}"
     progress = _Progress(not args.no_progress)
     executor = make_executor(executor_kind, workers)
     try:
@@ -84,8 +93,10 @@ def _cmd_collect(args: argparse.Namespace) -> int:
         progress.close()
         executor.close()
     command = " ".join(["bench-critic", *sys.argv[1:]]) if args.command_line is None else args.command_line
+    instrument = measure(sc, dataset, collector.key, args.cache_dir)
     summary = write_collection_report(dataset, collector.arcs(), collector.stats, out, command,
-                                      scenario=sc.name, seed=sc.seed, executor=f"{executor_kind} x{workers}")
+                                      scenario=sc.name, seed=sc.seed, executor=f"{executor_kind} x{workers}",
+                                      instrument=instrument)
     print(summary)
     print(f"dataset: {collector.dataset_paths()[0]}")
     print(f"report:  {out}/summary.md, {out}/workspace.png")
@@ -97,7 +108,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from bench_critic.experiments import get_kind
     from bench_critic.tracking.rundir import RunDir
 
-    sc = load_scenario(args.scenario, args.profile)
+    sc = _load(args)
     kind = get_kind(sc.kind)
     executor_kind = args.executor or sc.execution.executor
     workers = args.workers or sc.execution.workers
@@ -185,6 +196,7 @@ def _cmd_list(args: argparse.Namespace) -> int:
     print(f"planning variants: {', '.join(VARIANTS)}")
     print(f"critics:           {', '.join(CRITIC_NAMES)}")
     print(f"executors:         {', '.join(EXECUTORS)}")
+    print(f"hands:             {', '.join(f'{n} (v{h.version})' for n, h in HANDS.items())}")
     return 0
 
 
@@ -244,6 +256,8 @@ def _add_work_options(p: argparse.ArgumentParser, out_help: str) -> None:
     """The options of the commands that do a scenario's work (collect, run)."""
     p.add_argument("scenario", metavar="SCENARIO")
     p.add_argument("--profile", choices=PROFILES, default="default")
+    p.add_argument("--hand", choices=sorted(HANDS), default=None,
+                   help="the registered hand model to run on (default: the scenario's hand.model)")
     p.add_argument("--workers", type=int, default=None, help="worker processes (default: the scenario's)")
     p.add_argument("--executor", choices=("local", "ray"), default=None)
     p.add_argument("--cache-dir", type=Path, default=DEFAULT_CACHE)
@@ -258,6 +272,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("validate", help="check scenario files against the schema")
     p.add_argument("scenarios", nargs="+", metavar="SCENARIO")
     p.add_argument("--profile", choices=PROFILES, default=None, help="check one profile (default: every defined one)")
+    p.add_argument("--hand", choices=sorted(HANDS), default=None, help="check one hand model (default: every one)")
     p.set_defaults(func=_cmd_validate)
     p = sub.add_parser("collect", help="collect (or load from the cache) the scenario's random-action data")
     _add_work_options(p, "report directory (default runs/collect/<name>-<profile>)")

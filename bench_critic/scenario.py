@@ -1,8 +1,10 @@
 """Scenario files: the strict YAML schema, shared parts (``extends``), profiles, validation and hashing.
 
 A scenario is one YAML mapping. ``extends: [parts/hand.yaml]`` merges shared parts underneath it (paths
-relative to the file); ``profiles: {quick: {...}, default: {...}, paper: {...}}`` holds overrides that
-scale it. Loading merges the parts, then the chosen profile's overrides, and validates the result
+relative to the file); ``hands: {rigid-palm: {...}}`` holds overrides for one registered hand model (its
+workspace has its own size, so goals and obstacles differ); ``profiles: {quick: {...}, default: {...},
+paper: {...}}`` holds overrides that scale it. Loading merges the parts, then the overrides of the hand the
+scenario runs on (``hand.model``, or the caller's choice), then the chosen profile's, and validates the result
 against the schema: unknown keys, wrong types and out-of-range values are errors naming the file, the
 field path and what was expected.
 """
@@ -160,12 +162,37 @@ def _format_errors(path: Path, profile: str, err: ValidationError) -> str:
     return "\n".join(lines)
 
 
-def resolve_dict(path: str | Path, profile: str = "default") -> dict:
-    """The scenario as a plain dict: parts merged, the profile's overrides applied (not yet validated)."""
+def _apply_hand(path: Path, data: dict, hand: str | None) -> dict:
+    """``data`` with the ``hands`` overrides of the hand it runs on (``hand``, else its ``hand.model``)."""
+    from bench_critic.hand.spec import DEFAULT_HAND, HANDS
+
+    per_hand = data.pop("hands", {}) or {}
+    if not isinstance(per_hand, dict):
+        raise ScenarioError(f"{path}: hands: expected a mapping of hand model to overrides")
+    unknown = sorted(set(per_hand) - set(HANDS))
+    if unknown:
+        raise ScenarioError(f"{path}: hands: unknown hand model {unknown[0]!r}; expected one of {', '.join(HANDS)}")
+    if hand is not None:
+        data = deep_merge(data, {"hand": {"model": hand}})
+    section = data.get("hand") if isinstance(data.get("hand"), dict) else {}
+    model = section.get("model", DEFAULT_HAND)
+    overrides = per_hand.get(model) or {} if isinstance(model, str) else {}
+    if not isinstance(overrides, dict):
+        raise ScenarioError(f"{path}: hands.{model}: expected a mapping of overrides")
+    if "hand" in overrides and "model" in (overrides["hand"] or {}):
+        raise ScenarioError(f"{path}: hands.{model}.hand.model: the section is chosen by the model, it cannot set it")
+    if isinstance(model, str) and model in HANDS:  # the design's own values under everything the file says
+        data = deep_merge({"hand": HANDS[model].overrides}, data)
+    return deep_merge(data, overrides)
+
+
+def resolve_dict(path: str | Path, profile: str = "default", hand: str | None = None) -> dict:
+    """The scenario as a plain dict: parts merged, the hand's and the profile's overrides applied (not yet
+    validated). ``hand`` replaces the file's ``hand.model``."""
     path = Path(path)
     if profile not in PROFILES:
         raise ScenarioError(f"{path}: unknown profile {profile!r}; expected one of {', '.join(PROFILES)}")
-    data = _resolve_parts(path)
+    data = _apply_hand(path, _resolve_parts(path), hand)
     profiles = data.pop("profiles", {}) or {}
     if not isinstance(profiles, dict):
         raise ScenarioError(f"{path}: profiles: expected a mapping of profile name to overrides")
@@ -185,14 +212,16 @@ def resolve_dict(path: str | Path, profile: str = "default") -> dict:
     return data
 
 
-def load_scenario(path: str | Path, profile: str = "default", overrides: dict[str, Any] | None = None) -> Scenario:
-    """Load, merge, apply ``profile`` (and optional extra ``overrides``) and validate a scenario file.
+def load_scenario(path: str | Path, profile: str = "default", overrides: dict[str, Any] | None = None,
+                  hand: str | None = None) -> Scenario:
+    """Load, merge, apply ``hand`` (a registered hand model, else the file's), ``profile`` and optional extra
+    ``overrides``, and validate a scenario file.
 
     Raises:
         ScenarioError: with one message naming the file, each bad field's path and what was expected.
     """
     path = Path(path)
-    data = resolve_dict(path, profile)
+    data = resolve_dict(path, profile, hand)
     if overrides:
         data = deep_merge(data, overrides)
     try:

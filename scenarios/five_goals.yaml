@@ -19,18 +19,31 @@ planning:
   # The paper planned twice per goal; four plans per goal and variant give the intervals something to count.
   seeds: 4
   rollouts: 10
-  # Goals drawn from the workspace estimate (their whole disc inside it), at least 8 mm from the grasp
-  # and apart from each other; six 1 mm discs per goal anywhere in the workspace but off the goal region.
+  # Goals drawn from the workspace estimate (their whole disc inside it), at least 15 mm from the grasp
+  # and apart from each other; six 2 mm discs per goal anywhere in the workspace but off the goal region.
+  # Radii in the authors' 5.5 : 8 mm ratio, scaled to the padded hand's ~58 x 44 mm workspace.
   random_goals:
     count: 5
     obstacles: 6
-    obstacle_radius: 1.0
-    min_start_distance_mm: 8.0
-    radius: 2.5
+    obstacle_radius: 2.0
+    min_start_distance_mm: 15.0
+    radius: 2.75
     success_radius: 4.0
+  # The model's median open-loop error over a plan (see horseshoe.yaml).
+  clearance_mm: 1.5
   workspace: {cell_mm: 1.0, min_visits: 20}
   planner:
     iterations: 4000
+hands:
+  rigid-palm:
+    # The first hand's ~32 x 18 mm workspace: 1 mm discs, goals 8 mm from the grasp.
+    planning:
+      random_goals:
+        obstacle_radius: 1.0
+        min_start_distance_mm: 8.0
+        radius: 2.5
+        success_radius: 4.0
+      clearance_mm: 0.5
 profiles:
   quick:
     data:

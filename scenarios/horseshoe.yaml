@@ -1,5 +1,5 @@
 # The paper's Fig. 4 benchmark: the goal hidden inside a horseshoe obstacle, little clearance to enter
-# it. Every variant plans from the same grasp with the same model, classifier and seeds; each plan is
+# it. Values for the first (rigid-palm) hand's smaller workspace are under `hands:`. Every variant plans from the same grasp with the same model, classifier and seeds; each plan is
 # rolled out 10 times on the hand.
 name: horseshoe
 description: Goal region inside a horseshoe obstacle (paper Fig. 4).
@@ -15,22 +15,40 @@ planning:
   # are correlated, so the plans are what the intervals count.
   seeds: 10
   rollouts: 10
-  # Our hand's workspace is about 32 x 18 mm (results/collect/horseshoe-default/workspace.png), smaller
-  # than the authors' Gazebo hand's: the goal (planned to 2.5 mm, reached within 4 mm -- the authors
-  # used 5.5 and 8 mm) sits inside a 2 mm thick horseshoe whose 80-degree mouth faces the middle of the
-  # workspace, so the straight line from the grasp is blocked and the path must turn into the mouth.
+  # The padded hand's workspace is a ~58 x 44 mm banana (results/collect/padded-default/workspace.png)
+  # around the grasp at (0, -98). The goal (planned to 2.75 mm, reached within 4 mm: the authors' 5.5 : 8 mm
+  # ratio) sits on the bowl's right flank inside a 2.5 mm thick horseshoe whose 100-degree mouth opens
+  # towards the palm: the straight line from the grasp runs into its wall, so the path must rise towards
+  # the palm, cross over and come down into the mouth (9 mm wide at its inner edge, 6 mm once the
+  # clearance is kept: a rollout that drifts by the model's typical error hits or misses the wall).
   goals:
-    - center: [6.0, -71.0]
-      radius: 2.5
+    - center: [15.0, -92.0]
+      radius: 2.75
       success_radius: 4.0
       obstacles:
-        - horseshoe: {center: [6.0, -71.0], inner_radius: 4.0, outer_radius: 6.0, opening_deg: 80,
-                      direction_deg: 150}
+        - horseshoe: {center: [15.0, -92.0], inner_radius: 6.0, outer_radius: 8.5, opening_deg: 100,
+                      direction_deg: 100}
   workspace: {cell_mm: 1.0, min_visits: 20}
-  clearance_mm: 0.5
+  # At least the model's median open-loop error over a plan's length: 1.08 / 1.25 mm after 80 / 120
+  # steps on held-out episodes (the default model, measured with bench_critic.models.evaluate).
+  clearance_mm: 1.5
   failure_threshold: 0.5
   planner:
     iterations: 4000
+hands:
+  rigid-palm:
+    # The first hand's workspace is about 32 x 18 mm (results/rigid-palm/collect/horseshoe-default): the goal
+    # (planned to 2.5 mm, reached within 4 mm) inside a 2 mm thick horseshoe whose 80-degree mouth faces the
+    # middle of the workspace.
+    planning:
+      goals:
+        - center: [6.0, -71.0]
+          radius: 2.5
+          success_radius: 4.0
+          obstacles:
+            - horseshoe: {center: [6.0, -71.0], inner_radius: 4.0, outer_radius: 6.0, opening_deg: 80,
+                          direction_deg: 150}
+      clearance_mm: 0.5
 profiles:
   quick:
     data:

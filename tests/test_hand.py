@@ -15,7 +15,7 @@ MIN_ARC_WIDTH = {"padded": 55.0, "rigid-palm": 30.0}
 
 @pytest.fixture(scope="module", params=sorted(HANDS))
 def hand(request):
-    with CompliantHand(HandConfig(model=request.param), seed=0) as h:
+    with CompliantHand(HandConfig.for_model(request.param), seed=0) as h:
         yield h
 
 
@@ -188,7 +188,7 @@ def test_the_rigid_palm_hand_reproduces_its_first_version_bit_for_bit():
     """Recorded with the first hand (HAND_MODEL_VERSION 1, commit 3068019) before the second was added."""
     ref = np.load(REFERENCE)
     actions = random_actions(PolicyConfig(), 200, np.random.default_rng(3))
-    with CompliantHand(HandConfig(model="rigid-palm"), seed=7) as h:
+    with CompliantHand(HandConfig.for_model("rigid-palm"), seed=7) as h:
         h.reset(11)
         traj = h.rollout(actions)
     assert traj.failure.value == str(ref["failure"])
@@ -212,8 +212,13 @@ def test_an_unknown_hand_model_is_refused_with_the_registered_names():
 
 
 def test_a_design_fills_the_fields_a_config_leaves_out():
-    rigid = HandConfig.model_validate({"model": "rigid-palm", "grasp": {"grasp_load_n": 5.0}})
+    rigid = HandConfig.for_model("rigid-palm", grasp={"grasp_load_n": 5.0})
     assert rigid.params.pivot_x_mm == 30.0 and not rigid.params.palm_pad  # the design's values
     assert rigid.grasp.grasp_load_n == 5.0  # the scenario's override
     assert rigid.grasp.object_start_mm == (0.0, -80.0)
     assert HandConfig().params.palm_pad and HandConfig().design.version >= 2
+
+
+def test_a_design_name_without_its_values_is_refused():
+    with pytest.raises(ValueError, match="for_model"):
+        HandConfig(model="rigid-palm")  # would be the padded hand's geometry under the rigid hand's name

@@ -86,6 +86,8 @@ def test_the_readme_main_command_makes_a_complete_run(quick_cache, quick_data, t
     solved = plans[plans["status"] == "solved"]
     assert len(solved) >= 1
     assert len(rollouts) == cfg.rollouts * len(solved) and rollouts["outcome"].isin(OUTCOMES).all()
+    # The README's main job shows planning that works on the default (padded) hand: some rollouts reach the goal.
+    assert rollouts["success"].astype(bool).any(), rollouts.groupby("variant")["outcome"].value_counts()
     assert set(rollouts["plan_id"]) == set(solved["plan_id"])
     # Paired design: every variant plans with the same seeds.
     assert all(sorted(g) == list(range(cfg.seeds)) for _, g in plans.groupby("variant")["plan_seed"])
@@ -118,3 +120,19 @@ def test_the_five_goals_scenario_poses_separated_valid_goals(quick_data):
         assert p.valid_positions(p.goal_center[None])[0]
     again = build_problems(sc, quick_data[0])  # seeded: the same goals and obstacles
     assert [q.spec() for q in again] == [q.spec() for q in problems]
+
+
+def test_the_quick_horseshoe_runs_on_the_rigid_palm_hand_too(tmp_path):
+    """Every shipped scenario runs on either registered hand: the first (rigid-palm) hand, selected with
+    --hand, collects its own data, plans and rolls out through the same pipeline."""
+    out = tmp_path / "rigid"
+    code = main(["run", str(SCENARIOS / "horseshoe.yaml"), "--profile", "quick", "--hand", "rigid-palm",
+                 "--no-progress", "--out", str(out), "--cache-dir", str(tmp_path / "cache")])
+    assert code == 0
+    manifest = read_manifest(out)
+    assert manifest["resolved"]["hand"]["model"] == "rigid-palm"
+    assert manifest["resolved"]["hand"]["params"]["palm_pad"] is False
+    plans = read_table(out / "plans")
+    sc = load_scenario(SCENARIOS / "horseshoe.yaml", "quick", hand="rigid-palm")
+    assert len(plans) == len(sc.planning.variants) * sc.planning.seeds
+    assert (out / "report.md").is_file()

@@ -4,6 +4,7 @@ from pathlib import Path
 
 import pytest
 
+from bench_critic.hand.spec import HANDS
 from bench_critic.scenario import PROFILES, ScenarioError, load_scenario
 
 from conftest import SCENARIOS
@@ -17,11 +18,23 @@ def write(tmp_path: Path, text: str, name: str = "s.yaml") -> Path:
     return path
 
 
+@pytest.mark.parametrize("hand", sorted(HANDS))
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.name)
-def test_every_shipped_scenario_validates_in_every_profile(path):
+def test_every_shipped_scenario_validates_in_every_profile_on_every_hand(path, hand):
     for profile in PROFILES:
-        sc = load_scenario(path, profile)
-        assert sc.profile == profile and sc.name
+        sc = load_scenario(path, profile, hand=hand)
+        assert sc.profile == profile and sc.name and sc.hand.model == hand
+
+
+def test_a_hand_section_applies_only_to_its_hand(tmp_path):
+    path = write(tmp_path, "name: a\nseed: 3\nhands:\n  rigid-palm: {seed: 4}\n")
+    assert load_scenario(path).seed == 3
+    assert load_scenario(path, hand="rigid-palm").seed == 4
+    bad = write(tmp_path, "name: a\nhands:\n  four-finger: {seed: 4}\n", "bad.yaml")
+    with pytest.raises(ScenarioError, match="hands: unknown hand model 'four-finger'"):
+        load_scenario(bad)
+    with pytest.raises(ScenarioError, match="hand 'padded'|unknown hand model|hand.model"):
+        load_scenario(write(tmp_path, "name: a\nhand: {model: nope}\n", "nope.yaml"))
 
 
 def test_profiles_scale_the_data_and_change_the_hash():
@@ -112,7 +125,7 @@ def test_cli_validate_prints_the_message_without_a_traceback(tmp_path):
     assert "data.episodes" in res.stderr and "data.polcy: unknown field" in res.stderr
     ok = subprocess.run([sys.executable, "-m", "bench_critic.cli", "validate", str(SCENARIOS / "horseshoe.yaml")],
                         capture_output=True, text=True)
-    assert ok.returncode == 0 and "[quick]: ok" in ok.stdout and "[paper]: ok" in ok.stdout
+    assert ok.returncode == 0 and "[padded, quick]: ok" in ok.stdout and "[rigid-palm, paper]: ok" in ok.stdout
 
 
 @pytest.mark.parametrize("text, field", [

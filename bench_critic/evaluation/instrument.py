@@ -97,3 +97,50 @@ def learnability(model, held_out: Dataset, seed: int, horizon: int = 40, windows
     out.update({"open_loop_horizon": horizon, "open_loop_windows": int(len(w.starts)),
                 "open_loop_position_rmse_mm": float(rmse[-1])})
     return out
+
+
+def measure(scenario, dataset: Dataset, data_key: str, cache_root) -> dict:
+    """Every instrument measurement of a scenario's dataset: smoothness, workspace, learnability.
+
+    Learnability trains (or loads from the cache) the scenario's default transition model on H_model,
+    the episodes the experiments train on, and evaluates it on the held-out H_critic episodes.
+    """
+    from bench_critic.data.store import split_episodes
+    from bench_critic.models.fitting import transition_model
+
+    model_eps, held_out = split_episodes(dataset.episode_ids, scenario.data.split.model_fraction, scenario.seed)
+    model = transition_model(dataset, data_key, model_eps, scenario.models, scenario.seed, "single", cache_root)
+    design = scenario.hand.design
+    return {
+        "hand": {"model": design.name, "version": design.version},
+        "smoothness": smoothness(dataset.table),
+        "workspace": workspace_extent(dataset.table),
+        "learnability": {"model_episodes": int(len(model_eps)), "held_out_episodes": int(len(held_out)),
+                         **learnability(model, dataset.subset(held_out), scenario.seed)},
+    }
+
+
+def instrument_lines(m: dict) -> list[str]:
+    """The measurements as markdown rows (quantity, value, goal)."""
+    s, w, lr = m["smoothness"], m["workspace"], m["learnability"]
+    rows = [
+        ("hand", f"{m['hand']['model']} (version {m['hand']['version']})", ""),
+        (f"non-failure steps moving the object > {s['large_step_mm']:g} mm", f"{100 * s['large_step_share']:.3f} %",
+         "<= 0.1 %"),
+        ("share of the squared motion those steps carry", f"{100 * s['large_step_sq_share']:.1f} %", ""),
+        ("step length median / 99th / 99.9th pct / max (mm)",
+         f"{s['step_mm_median']:.3f} / {s['step_mm_p99']:.2f} / {s['step_mm_p999']:.2f} / {s['step_mm_max']:.2f}", ""),
+        ("workspace width x height, 1st-99th pct (mm)", f"{w['width_mm']:.1f} x {w['height_mm']:.1f}", ">= 55 x 40"),
+        (f"often-visited region ({w['cell_mm']:g} mm cells, >= {w['min_visits']} visits)",
+         f"{w['cells']} cells in {w['components']} component(s), largest {100 * w['largest_component_share']:.1f} %",
+         "connected"),
+        ("one-step position RMSE: model / no change (mm)",
+         f"{lr['one_step_position_rmse_mm']:.4f} / {lr['zero_change_position_rmse_mm']:.4f}", ""),
+        ("learnability ratio (model / no change)", f"{lr['ratio_to_zero_change']:.3f}", "<= 0.5"),
+    ]
+    if "open_loop_position_rmse_mm" in lr:
+        rows.append((f"{lr['open_loop_horizon']}-step open-loop position RMSE (mm, {lr['open_loop_windows']} windows)",
+                     f"{lr['open_loop_position_rmse_mm']:.2f}", ""))
+    lines = ["| instrument | value | goal |", "| --- | --- | --- |"]
+    lines += [f"| {a} | {b} | {c} |" for a, b, c in rows]
+    return lines

@@ -15,9 +15,13 @@ def run(sc: Scenario, run_dir: RunDir, cache_root: str | Path, executor: Executo
     """Collect (or load) the dataset, store its arcs beside the run, and write the report."""
     with run_dir.stage("collect"):
         collector = Collector(sc, cache_root, executor, progress)
-        collector.collect()
+        dataset = collector.collect()
+    with run_dir.stage("instrument"):
+        from bench_critic.evaluation.instrument import measure
+
+        instrument = measure(sc, dataset, collector.key, cache_root)
     run_dir.record(cache_keys={"data": collector.key}, collection=collector.stats,
-                   dataset=str(collector.dataset_paths()[0]))
+                   dataset=str(collector.dataset_paths()[0]), instrument=instrument)
     report(run_dir.path)
 
 
@@ -34,4 +38,5 @@ def report(run_dir: str | Path) -> str:
     dataset = Dataset(_read_table(table_path).to_pandas(), meta)
     arcs = _read_table(table_path.parent / "arcs.parquet").to_pandas()
     return write_collection_report(dataset, arcs, manifest.get("collection", {}), run_dir, manifest["command"],
-                                   scenario=manifest["scenario"], seed=manifest["seed"])
+                                   scenario=manifest["scenario"], seed=manifest["seed"],
+                                   instrument=manifest.get("instrument"))

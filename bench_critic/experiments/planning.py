@@ -193,6 +193,9 @@ def run_cell(cell: Cell) -> dict[str, list[dict]]:
                 **{k: stats[k] for k in ("iterations", "nodes", "time_to_first_s", "iteration_to_first",
                                          "plan_time_s", "nodes_per_s", "model_calls", "critic_calls",
                                          "solutions", "pruned", "invalid_candidates")},
+                # The iteration of the last improvement of the best cost: far below the budget = converged.
+                "last_improvement_iteration": (plan.stats.best_cost_trace[-1][0] if plan.stats.best_cost_trace
+                                               else -1),
                 "best_cost_trace": json.dumps(plan.stats.best_cost_trace)}
     paths = [{**ids, "kind": "plan", "rollout": -1, "step": t, "x_mm": x, "y_mm": y,
               "critic": float(yard[t]) if t < len(yard) else float("nan"), "outcome": ""}

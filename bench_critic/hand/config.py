@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import BaseModel, Field, field_validator, model_validator
 
 from bench_critic.hand.params import Fraction, HandParams, PositiveFloat, RelativeRanges, Strict
 from bench_critic.hand.spec import DEFAULT_HAND, HANDS, HandModel, SystemSpec, get_hand
@@ -116,15 +116,31 @@ class HandConfig(Strict):
     grasp: GraspConfig = GraspConfig()
     failure: FailureConfig = FailureConfig()
 
-    @model_validator(mode="before")
     @classmethod
-    def _fill_from_model(cls, data):
-        if not isinstance(data, dict):
-            return data
-        name = data.get("model", DEFAULT_HAND)
-        if not isinstance(name, str) or name not in HANDS:
-            return data  # the field validator names the problem
-        return _merge(HANDS[name].overrides, data)
+    def for_model(cls, name: str = DEFAULT_HAND, **sections) -> HandConfig:
+        """The config of hand design ``name``: its values, then ``sections`` (nested mappings) over them."""
+        return cls.model_validate(_merge({**get_hand(name).overrides, "model": name}, sections))
+
+    @model_validator(mode="after")
+    def _design_values_given(self) -> HandConfig:
+        # A design's values must reach the config: ``HandConfig(model="rigid-palm")`` alone would carry the
+        # default hand's geometry under another hand's name. Scenarios merge them in (bench_critic/scenario.py),
+        # Python callers use ``for_model``.
+        def missing(model: BaseModel, overrides: dict, prefix: str) -> list[str]:
+            out = []
+            for key, value in overrides.items():
+                if key not in model.model_fields_set:
+                    out.append(prefix + key)
+                elif isinstance(value, dict):
+                    out += missing(getattr(model, key), value, f"{prefix}{key}.")
+            return out
+
+        if self.model in HANDS:
+            absent = missing(self, HANDS[self.model].overrides, "")
+            if absent:
+                raise ValueError(f"hand model {self.model!r} sets {', '.join(absent)}: build the config with "
+                                 f"HandConfig.for_model({self.model!r}, ...) or from a scenario")
+        return self
 
     @field_validator("model")
     @classmethod

@@ -34,14 +34,21 @@ def collection_summary(dataset: Dataset, stats: dict) -> dict:
 
 
 def write_collection_report(dataset: Dataset, arcs: pd.DataFrame, stats: dict, out: str | Path,
-                            command: str, scenario: str, seed: int, executor: str = "") -> str:
-    """Write summary.md, summary.json and workspace.png into ``out``; return the markdown."""
+                            command: str, scenario: str, seed: int, executor: str = "",
+                            instrument: dict | None = None) -> str:
+    """Write summary.md, summary.json and workspace.png into ``out``; return the markdown.
+
+    ``instrument`` holds the measurements of ``bench_critic.evaluation.instrument.measure``.
+    """
+    from bench_critic.evaluation.instrument import instrument_lines
+
     out = Path(out)
     summary = collection_summary(dataset, stats)
     meta = dataset.meta
     git = meta.get("provenance", {}).get("git", {})
+    hand = f" ({instrument['hand']['model']} hand)" if instrument else ""
     plot_workspace(dataset.table, arcs, out / "workspace.png",
-                   title=f"{scenario}: workspace of the simulated compliant hand", seed=seed)
+                   title=f"{scenario}: workspace of the simulated compliant hand{hand}", seed=seed)
     lines = [
         f"# Collection: {scenario}",
         "",
@@ -53,6 +60,11 @@ def write_collection_report(dataset: Dataset, arcs: pd.DataFrame, stats: dict, o
     ]
     for k, v in summary.items():
         lines.append(f"| {k} | {v} |")
+    if instrument:
+        lines += ["", "## The instrument", "",
+                  "How smooth, wide and learnable the system under test is (`bench_critic/evaluation/instrument.py`;",
+                  "the learnability row trains the scenario's model on H_model and scores it on the held-out H_critic "
+                  "episodes).", "", *instrument_lines(instrument)]
     lines += [
         "",
         "The collection rate is that of this invocation only (absent when every episode came from the cache).",
@@ -64,5 +76,6 @@ def write_collection_report(dataset: Dataset, arcs: pd.DataFrame, stats: dict, o
     md = "\n".join(lines)
     atomic_write_text(out / "summary.md", md)
     atomic_write_json(out / "summary.json", {"command": command, "scenario": scenario, "seed": seed,
-                                             "key": meta.get("key"), **summary})
+                                             "key": meta.get("key"), **summary,
+                                             **({"instrument": instrument} if instrument else {})})
     return md

@@ -198,11 +198,25 @@ def write_critic_map_report(run_dir: str | Path) -> str:
     lines += [f"Held-out Algorithm 1 samples binned by the direction of their action and by {cell} mm cells "
               f"(cells with at least {min_n} samples shown): the model's actual error ({cfg['critic']}'s "
               "target) and the critic's prediction.", "",
-              "| direction | samples | actual, inner half (mm) | actual, outer half (mm) | predicted, inner "
-              "(mm) | predicted, outer (mm) |", "| --- | --- | --- | --- | --- | --- |"]
+              "| direction | samples | actual, inner half (mm) | actual, outer half (mm) | actual outer / inner | "
+              "predicted, inner (mm) | predicted, outer (mm) | predicted outer / inner |",
+              "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for direction, n, ai, ao, pi, po in stats:
-        lines.append(f"| {direction} | {n} | {ai:.3f} | {ao:.3f} | {pi:.3f} | {po:.3f} |")
+        lines.append(f"| {direction} | {n} | {ai:.3f} | {ao:.3f} | {ao / ai:.2f} | {pi:.3f} | {po:.3f} | "
+                     f"{po / pi:.2f} |")
+    # Over all samples: the uneven competence of the model (the paper's Fig. 5 claim) in one number.
+    centre = table[["x_mm", "y_mm"]].mean().to_numpy()
+    dist_all = np.hypot(table["x_mm"] - centre[0], table["y_mm"] - centre[1])
+    inner_all = dist_all <= np.median(dist_all)
+    ratio_actual = table["actual_error_mm"][~inner_all].mean() / table["actual_error_mm"][inner_all].mean()
+    ratio_pred = table["predicted_error_mm"][~inner_all].mean() / table["predicted_error_mm"][inner_all].mean()
+    lines.append(f"| all | {len(table)} | {table['actual_error_mm'][inner_all].mean():.3f} | "
+                 f"{table['actual_error_mm'][~inner_all].mean():.3f} | {ratio_actual:.2f} | "
+                 f"{table['predicted_error_mm'][inner_all].mean():.3f} | "
+                 f"{table['predicted_error_mm'][~inner_all].mean():.3f} | {ratio_pred:.2f} |")
     lines += ["", "Inner / outer half: samples nearer / farther from the workspace's centre than the median. "
-              "The paper found low error inside the workspace and high on its margins.", "",
+              "The paper found low error inside the workspace and high on its margins: an outer / inner ratio "
+              f"above 1 (here {ratio_actual:.2f} for the model's actual error, {ratio_pred:.2f} for the critic's "
+              "prediction).", "",
               "![Fig. 5](fig5.png)", ""]
     return _write_report(run_dir, lines)

@@ -333,6 +333,24 @@ def _span(values) -> str:
     return str(values[0]) if values[0] == values[-1] else f"{values[0]}-{values[-1]}"
 
 
+def _convergence(plans: pd.DataFrame, variants: list[str]) -> list[str]:
+    """A bullet on whether the planner converged: each solved plan's last improvement against its budget."""
+    if "last_improvement_iteration" not in plans.columns:
+        return []
+    solved = plans[plans["status"] == "solved"]
+    if not len(solved):
+        return []
+    parts = []
+    for v in variants:
+        p = solved[solved["variant"] == v]
+        if len(p):
+            share = (p["last_improvement_iteration"] / p["iterations"]).to_numpy(float)
+            parts.append(f"{v}: median {_num(p['last_improvement_iteration'].median(), 0)} "
+                         f"({_num(100 * np.median(share), 0)} % of the budget, latest {_num(100 * share.max(), 0)} %)")
+    return ["- Convergence: the iteration of each solved plan's last improvement of its best cost, "
+            + "; ".join(parts) + ". Plans still improving near the end of their budget have not converged."]
+
+
 def _caveats(summary: pd.DataFrame, plans: pd.DataFrame, rollouts: pd.DataFrame) -> list[str]:
     """The "What this does not show" bullets, from the data."""
     variants = list(dict.fromkeys(summary["variant"].astype(str)))
@@ -347,6 +365,7 @@ def _caveats(summary: pd.DataFrame, plans: pd.DataFrame, rollouts: pd.DataFrame)
     out = [f"- Plans per goal and variant: {per_variant}; {len(per_plan)} solved plans were rolled out{rolled}.{few}",
            f"- One set of planner settings for every variant (the manifest's resolved scenario); they were not "
            f"tuned per variant. Median planner iterations per plan: {iterations}.",
+           *_convergence(plans, variants),
            "- The Wilson interval treats every rollout as independent, but rollouts of one plan share the plan "
            "and are correlated; the bootstrap over plans resamples whole plans and is the honest interval. "
            "It is NA with fewer than two rolled-out plans."]

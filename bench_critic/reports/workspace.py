@@ -15,6 +15,19 @@ from bench_critic.seeding import generator  # noqa: E402
 from bench_critic.tracking.atomic import atomic_write  # noqa: E402
 
 
+def _region_outline(ax, table: pd.DataFrame, cell_mm: float = 1.0, min_visits: int = 20) -> None:
+    """Shade the often-visited region (the banana) and outline it, behind the arcs."""
+    x, y = table["x_mm"].to_numpy(float), table["y_mm"].to_numpy(float)
+    xe = np.arange(np.floor(x.min()), np.ceil(x.max()) + cell_mm, cell_mm)
+    ye = np.arange(np.floor(y.min()), np.ceil(y.max()) + cell_mm, cell_mm)
+    counts, _, _ = np.histogram2d(x, y, bins=(xe, ye))
+    occupied = (counts >= min_visits).astype(float).T
+    xc, yc = 0.5 * (xe[1:] + xe[:-1]), 0.5 * (ye[1:] + ye[:-1])
+    ax.contourf(xc, yc, occupied, levels=[0.5, 1.5], colors=["0.88"])
+    ax.contour(xc, yc, occupied, levels=[0.5], colors=["0.45"], linewidths=0.8)
+    ax.plot([], [], color="0.45", lw=0.8, label=f"visited >= {min_visits}x per {cell_mm:g} mm cell")
+
+
 def plot_workspace(table: pd.DataFrame, arcs: pd.DataFrame, path: str | Path, title: str = "",
                    max_points: int = 60_000, seed: int = 0) -> Path:
     """Write a PNG of the visited x-y workspace (mean tendon load as colour) and the arcs."""
@@ -30,6 +43,7 @@ def plot_workspace(table: pd.DataFrame, arcs: pd.DataFrame, path: str | Path, ti
     ax.set_title(f"visited positions ({len(table):,} transitions, "
                  f"{table['episode'].nunique()} episodes)")
     ax = axes[1]
+    _region_outline(ax, table)
     colours = plt.cm.plasma(np.linspace(0.0, 0.8, max(1, arcs["preload"].nunique())))
     for colour, (preload, group) in zip(colours, arcs.groupby("preload"), strict=False):
         for direction, arc in group.groupby("direction"):
