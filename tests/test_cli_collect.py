@@ -31,7 +31,12 @@ def test_collect_end_to_end_writes_data_report_and_picture(tmp_path):
     assert summary["episodes"] == 3 and 0 < summary["transitions"] <= 150
     png = (tmp_path / "report" / "workspace.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
-    assert "| transitions |" in (tmp_path / "report" / "summary.md").read_text()
+    md = (tmp_path / "report" / "summary.md").read_text()
+    assert "| transitions |" in md and "| workspace width x height" in md
+    instrument = summary["instrument"]
+    assert instrument["hand"] == {"model": "padded", "version": 2}
+    assert 0 <= instrument["smoothness"]["large_step_share"] <= 1 and instrument["workspace"]["width_mm"] > 0
+    assert "skipped" in instrument["learnability"]  # 3 episodes: nothing to train a model on and hold out
     [meta_path] = (tmp_path / "cache").rglob("dataset-3.json")
     meta = json.loads(meta_path.read_text())
     assert meta["provenance"]["packages"]["pybullet"] == "3.2.7" and meta["seed"] == shipped["seed"]

@@ -18,7 +18,7 @@ from conftest import SCENARIOS
 
 # Wall-clock figures differ between any two runs; everything else must not.
 TIMING = ["plan_time_s", "nodes_per_s", "time_to_first_s", "best_cost_trace"]
-TINY = {"planning": {"variants": ["STANDARD", "CRITIC"], "seeds": 2, "rollouts": 2, "planner": {"iterations": 250}}}
+TINY = {"planning": {"variants": ["STANDARD", "CRITIC"], "seeds": 2, "rollouts": 2, "planner": {"iterations": 600}}}
 
 
 @pytest.fixture(scope="module")
@@ -79,6 +79,15 @@ def test_resume_after_a_kill_equals_an_uninterrupted_run(tiny_planning, quick_ca
     assert manifest["status"] == "complete" and manifest["cells"]["plan_and_roll_out"] == {"total": 4, "reused": 3}
     assert len(manifest["resumed_utc"]) == 1
     assert_same(tables(whole.path), tables(resumed.path))
+
+
+def test_a_run_in_which_no_plan_is_solved_still_completes(tiny_planning, quick_cache, quick_data, tmp_path):
+    hopeless = tiny_planning.model_copy(update={"planning": tiny_planning.planning.model_copy(update={
+        "planner": tiny_planning.planning.planner.model_copy(update={"iterations": 3})})})
+    done = run(hopeless, tmp_path / "hopeless", quick_cache, SerialExecutor())
+    plans = read_table(done.path / "plans")
+    assert len(plans) == 4 and (plans["status"] == "no_solution").all()
+    assert (done.path / "recording.rrd").is_file() and "0 solved" in (done.path / "report.md").read_text()
 
 
 def test_resume_refuses_another_scenario(tiny_planning, tmp_path):

@@ -108,16 +108,17 @@ def measure(scenario, dataset: Dataset, data_key: str, cache_root) -> dict:
     from bench_critic.data.store import split_episodes
     from bench_critic.models.fitting import transition_model
 
-    model_eps, held_out = split_episodes(dataset.episode_ids, scenario.data.split.model_fraction, scenario.seed)
-    model = transition_model(dataset, data_key, model_eps, scenario.models, scenario.seed, "single", cache_root)
     design = scenario.hand.design
-    return {
-        "hand": {"model": design.name, "version": design.version},
-        "smoothness": smoothness(dataset.table),
-        "workspace": workspace_extent(dataset.table),
-        "learnability": {"model_episodes": int(len(model_eps)), "held_out_episodes": int(len(held_out)),
-                         **learnability(model, dataset.subset(held_out), scenario.seed)},
-    }
+    out = {"hand": {"model": design.name, "version": design.version}, "smoothness": smoothness(dataset.table),
+           "workspace": workspace_extent(dataset.table)}
+    model_eps, held_out = split_episodes(dataset.episode_ids, scenario.data.split.model_fraction, scenario.seed)
+    if len(model_eps) < 2:  # a model needs one episode to train on and one for early stopping
+        out["learnability"] = {"skipped": f"{len(dataset.episode_ids)} episodes are too few to train and hold out"}
+        return out
+    model = transition_model(dataset, data_key, model_eps, scenario.models, scenario.seed, "single", cache_root)
+    out["learnability"] = {"model_episodes": int(len(model_eps)), "held_out_episodes": int(len(held_out)),
+                           **learnability(model, dataset.subset(held_out), scenario.seed)}
+    return out
 
 
 def instrument_lines(m: dict) -> list[str]:
@@ -134,10 +135,13 @@ def instrument_lines(m: dict) -> list[str]:
         (f"often-visited region ({w['cell_mm']:g} mm cells, >= {w['min_visits']} visits)",
          f"{w['cells']} cells in {w['components']} component(s), largest {100 * w['largest_component_share']:.1f} %",
          "connected"),
-        ("one-step position RMSE: model / no change (mm)",
-         f"{lr['one_step_position_rmse_mm']:.4f} / {lr['zero_change_position_rmse_mm']:.4f}", ""),
-        ("learnability ratio (model / no change)", f"{lr['ratio_to_zero_change']:.3f}", "<= 0.5"),
     ]
+    if "skipped" in lr:
+        rows.append(("learnability", f"not measured: {lr['skipped']}", "<= 0.5"))
+    else:
+        rows += [("one-step position RMSE: model / no change (mm)",
+                  f"{lr['one_step_position_rmse_mm']:.4f} / {lr['zero_change_position_rmse_mm']:.4f}", ""),
+                 ("learnability ratio (model / no change)", f"{lr['ratio_to_zero_change']:.3f}", "<= 0.5")]
     if "open_loop_position_rmse_mm" in lr:
         rows.append((f"{lr['open_loop_horizon']}-step open-loop position RMSE (mm, {lr['open_loop_windows']} windows)",
                      f"{lr['open_loop_position_rmse_mm']:.2f}", ""))

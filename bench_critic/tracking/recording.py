@@ -358,6 +358,8 @@ def _log_rollout(rec: rr.RecordingStream, plan: Any, k: int, rows: pd.DataFrame)
 
 def _log_all(rec: rr.RecordingStream, problems: list[dict[str, Any]], plans: pd.DataFrame,
              paths: pd.DataFrame) -> None:
+    if paths.empty:  # no plan was solved: an empty table may have been built without its columns
+        paths = paths.reindex(columns=PATH_COLUMNS)
     _check_columns(plans, PLAN_COLUMNS, "plans")
     _check_columns(paths, PATH_COLUMNS, "paths")
     goals = sorted({int(p["goal"]) for p in problems})

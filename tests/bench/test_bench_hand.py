@@ -10,6 +10,7 @@ from bench_critic.data.store import Collector
 from bench_critic.executors import make_executor
 from bench_critic.hand.config import HandConfig
 from bench_critic.hand.hand import CompliantHand, Failure
+from bench_critic.hand.spec import HANDS
 
 pytestmark = pytest.mark.benchmark
 STEPS = 200
@@ -45,15 +46,16 @@ def _bare_loop(hand, torques):
     """The same model, substeps and motion with nothing but physics: replay the recorded torques
     (Bullet clears applied torques every step, so they are re-sent) and stepSimulation."""
     cid, b = hand._client._client, hand._bodies
-    joints = list(b.finger_joints)
+    joints = list(b.finger_joints) + ([b.pad_joint] if b.pad_joint is not None else [])
     set_control, step_sim, torque_ctrl = p.setJointMotorControlArray, p.stepSimulation, p.TORQUE_CONTROL
     for tau in torques:
         set_control(b.hand, joints, torque_ctrl, forces=tau, physicsClientId=cid)
         step_sim(physicsClientId=cid)
 
 
-def test_hand_transitions_per_second_vs_bare_stepsimulation(benchmark, monkeypatch):
-    hand = CompliantHand(HandConfig(), seed=0)
+@pytest.mark.parametrize("model", sorted(HANDS))
+def test_hand_transitions_per_second_vs_bare_stepsimulation(benchmark, monkeypatch, model):
+    hand = CompliantHand(HandConfig.for_model(model), seed=0)
     # A slow roll to and fro that keeps the grasp for all STEPS (no reset inside the timing).
     t = np.arange(STEPS)
     actions = np.stack([0.6 * np.sin(t / 25), -0.6 * np.sin(t / 25) + 0.1 * np.cos(t / 40)], axis=1)
@@ -73,9 +75,9 @@ def test_hand_transitions_per_second_vs_bare_stepsimulation(benchmark, monkeypat
         # the replay reproduces the same motion, so both loops did the same physics
         np.testing.assert_allclose(hand._object_xy(), end_state[:2], atol=1e-6)
     bare = STEPS / float(np.median(bare_times))
-    benchmark.extra_info.update(transitions_per_s=round(wrapped, 1), bare_transitions_per_s=round(bare, 1),
+    benchmark.extra_info.update(hand=model, transitions_per_s=round(wrapped, 1), bare_transitions_per_s=round(bare, 1),
                                 ratio_to_bare=round(wrapped / bare, 3))
-    print(f"\nhand.step: {wrapped:.0f} transitions/s; bare stepSimulation loop: {bare:.0f}/s; "
+    print(f"\n{model} hand.step: {wrapped:.0f} transitions/s; bare stepSimulation loop: {bare:.0f}/s; "
           f"ratio {wrapped / bare:.3f}")
     hand.close()
 
