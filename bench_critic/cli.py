@@ -104,6 +104,7 @@ def _cmd_collect(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from bench_critic.evaluation.instrument import measure_scenario, read_instrument, write_instrument
     from bench_critic.executors import make_executor
     from bench_critic.experiments import get_kind
     from bench_critic.tracking.rundir import RunDir
@@ -122,6 +123,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     executor = make_executor(executor_kind, workers)
     try:
         run_dir.record(execution={"executor": executor_kind, "workers": workers})
+        if read_instrument(run_dir.path) is None:  # the system under test, measured beside every result
+            with run_dir.stage("instrument"):
+                write_instrument(run_dir.path, measure_scenario(sc, args.cache_dir, executor))
         kind.run(sc, run_dir, args.cache_dir, executor, progress)
     finally:
         progress.close()
@@ -148,6 +152,22 @@ def _unfinished_run(sc) -> Path:
         raise ValueError(f"no unfinished run of {sc.name!r} (profile {sc.profile}, hash {sc.digest()[:8]}) under "
                          f"runs/{sc.name}/ to resume; give its directory with --out")
     return found[-1]
+
+
+def _cmd_instrument(args: argparse.Namespace) -> int:
+    """Measure the instrument of finished runs that were made without it, then rebuild their reports."""
+    from bench_critic.evaluation.instrument import measure_scenario, write_instrument
+    from bench_critic.experiments import get_kind
+    from bench_critic.scenario import Scenario
+    from bench_critic.tracking.rundir import read_manifest
+
+    for run_dir in args.run_dirs:
+        manifest = read_manifest(run_dir)
+        sc = Scenario.model_validate(manifest["resolved"])
+        write_instrument(run_dir, measure_scenario(sc, args.cache_dir))
+        get_kind(manifest["kind"]).report(run_dir)
+        print(f"{run_dir}: instrument.json written, report rebuilt")
+    return 0
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
@@ -287,6 +307,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
     p.add_argument("--out", default=None, help="build the reports there (one sub-directory per run when several)")
     p.set_defaults(func=_cmd_report)
+    p = sub.add_parser("instrument", help="measure the hand behind finished runs (instrument.json) and rebuild "
+                                          "their reports")
+    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
+    p.add_argument("--cache-dir", type=Path, default=DEFAULT_CACHE)
+    p.set_defaults(func=_cmd_instrument)
     p = sub.add_parser("replay", help="open a run's recording in the Rerun viewer (and print the command)")
     p.add_argument("run_dir", metavar="RUN_DIR")
     p.add_argument("--print-only", action="store_true", help="print the viewer command without starting it")

@@ -93,8 +93,11 @@ def test_the_readme_main_command_makes_a_complete_run(quick_cache, quick_data, t
     assert all(sorted(g) == list(range(cfg.seeds)) for _, g in plans.groupby("variant")["plan_seed"])
     summary = recording_summary(out / "recording.rrd")
     assert summary["rollouts"] == len(rollouts) and summary["plans"] == len(solved)
-    for name in ("report.md", "table1.md", "table1.tex", "plans.png", "success.png", "problem.json"):
+    for name in ("report.md", "table1.md", "table1.tex", "plans.png", "success.png", "problem.json",
+                 "instrument.json"):
         assert (out / name).is_file(), name
+    # the system under test, measured beside the result
+    assert "Hand: padded (version 2), measured on this run's data" in (out / "report.md").read_text()
     manifest = read_manifest(out)
     assert manifest["status"] == "complete" and "classifier" in manifest["cache_keys"]
     assert manifest["git"]["commit"] and manifest["packages"]["rerun-sdk"]
@@ -102,6 +105,10 @@ def test_the_readme_main_command_makes_a_complete_run(quick_cache, quick_data, t
     table1 = (out / "table1.md").read_text()
     assert main(["report", str(out), "--out", str(tmp_path / "elsewhere")]) == 0
     assert (tmp_path / "elsewhere" / "table1.md").read_text() == table1
+    assert "Hand: padded" in (tmp_path / "elsewhere" / "report.md").read_text()
+    (out / "instrument.json").unlink()  # a run made before instruments were measured
+    assert main(["instrument", str(out), "--cache-dir", str(quick_cache)]) == 0
+    assert "Hand: padded" in (out / "report.md").read_text()
     assert not (tmp_path / "elsewhere" / "cells").exists()
     assert main(["replay", str(out), "--print-only"]) == 0
     assert str(out / "recording.rrd") in capsys.readouterr().out

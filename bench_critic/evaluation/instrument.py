@@ -148,3 +148,50 @@ def instrument_lines(m: dict) -> list[str]:
     lines = ["| instrument | value | goal |", "| --- | --- | --- |"]
     lines += [f"| {a} | {b} | {c} |" for a, b, c in rows]
     return lines
+
+
+INSTRUMENT_FILE = "instrument.json"
+
+
+def measure_scenario(scenario, cache_root, executor=None) -> dict:
+    """``measure`` on the scenario's dataset (collected, or loaded from the cache)."""
+    from bench_critic.data.store import Collector
+
+    collector = Collector(scenario, cache_root, executor)
+    return measure(scenario, collector.collect(), collector.key, cache_root)
+
+
+def write_instrument(run_dir, instrument: dict) -> None:
+    """Store a run's instrument measurements beside its tables (``instrument.json``)."""
+    from pathlib import Path
+
+    from bench_critic.tracking.atomic import atomic_write_json
+
+    atomic_write_json(Path(run_dir) / INSTRUMENT_FILE, instrument)
+
+
+def read_instrument(run_dir) -> dict | None:
+    """A run's stored instrument measurements, or None where it has none."""
+    import json
+    from pathlib import Path
+
+    path = Path(run_dir) / INSTRUMENT_FILE
+    if not path.is_file():
+        return None
+    try:
+        return json.loads(path.read_text())
+    except ValueError as err:
+        raise ValueError(f"{path}: not a readable instrument file ({err})") from None
+
+
+def instrument_summary(m: dict) -> str:
+    """One line for a report's header: the system under test, measured."""
+    s, w, lr = m["smoothness"], m["workspace"], m["learnability"]
+    learn = ("learnability not measured" if "skipped" in lr else
+             f"one-step RMSE of a model on all of H_model {lr['ratio_to_zero_change']:.2f} x predicting no change"
+             + (f", {lr['open_loop_horizon']}-step open-loop RMSE {lr['open_loop_position_rmse_mm']:.2f} mm"
+                if "open_loop_position_rmse_mm" in lr else ""))
+    return (f"Hand: {m['hand']['model']} (version {m['hand']['version']}), measured on this run's data: "
+            f"{100 * s['large_step_share']:.3f} % of steps move the object > {s['large_step_mm']:g} mm "
+            f"(largest {s['step_mm_max']:.2f} mm); workspace {w['width_mm']:.1f} x {w['height_mm']:.1f} mm "
+            f"(1st-99th pct); {learn} (`instrument.json`).")

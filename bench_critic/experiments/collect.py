@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 from bench_critic.data.store import Collector
+from bench_critic.evaluation.instrument import measure, read_instrument, write_instrument
 from bench_critic.executors import Executor
 from bench_critic.scenario import Scenario
 from bench_critic.tracking.rundir import RunDir, read_manifest
@@ -16,12 +17,11 @@ def run(sc: Scenario, run_dir: RunDir, cache_root: str | Path, executor: Executo
     with run_dir.stage("collect"):
         collector = Collector(sc, cache_root, executor, progress)
         dataset = collector.collect()
-    with run_dir.stage("instrument"):
-        from bench_critic.evaluation.instrument import measure
-
-        instrument = measure(sc, dataset, collector.key, cache_root)
+    if read_instrument(run_dir.path) is None:  # `bench-critic run` measures it before every kind
+        with run_dir.stage("instrument"):
+            write_instrument(run_dir.path, measure(sc, dataset, collector.key, cache_root))
     run_dir.record(cache_keys={"data": collector.key}, collection=collector.stats,
-                   dataset=str(collector.dataset_paths()[0]), instrument=instrument)
+                   dataset=str(collector.dataset_paths()[0]))
     report(run_dir.path)
 
 
@@ -39,4 +39,4 @@ def report(run_dir: str | Path) -> str:
     arcs = _read_table(table_path.parent / "arcs.parquet").to_pandas()
     return write_collection_report(dataset, arcs, manifest.get("collection", {}), run_dir, manifest["command"],
                                    scenario=manifest["scenario"], seed=manifest["seed"],
-                                   instrument=manifest.get("instrument"))
+                                   instrument=read_instrument(run_dir))

@@ -18,12 +18,19 @@ from bench_critic.tracking.rundir import read_manifest  # noqa: E402
 from bench_critic.tracking.tables import read_table  # noqa: E402
 
 
-def _header(manifest: dict, title: str) -> list[str]:
+def _header(manifest: dict, title: str, run_dir: Path | None = None) -> list[str]:
+    """Title, command, provenance and the instrument line of a run's report."""
+    from bench_critic.evaluation.instrument import instrument_summary, read_instrument
+
     git = manifest.get("git", {})
-    return [f"# {title}: {manifest['scenario']} ({manifest['profile']} profile)", "",
-            f"Command: `{manifest['command']}`  ",
-            f"Scenario hash `{manifest['hash']}`, seed {manifest['seed']}, commit `{git.get('commit')}`"
-            f"{' (dirty)' if git.get('dirty') else ''}.", ""]
+    lines = [f"# {title}: {manifest['scenario']} ({manifest['profile']} profile)", "",
+             f"Command: `{manifest['command']}`  ",
+             f"Scenario hash `{manifest['hash']}`, seed {manifest['seed']}, commit `{git.get('commit')}`"
+             f"{' (dirty)' if git.get('dirty') else ''}.", ""]
+    instrument = read_instrument(run_dir) if run_dir is not None else None
+    if instrument:
+        lines += [instrument_summary(instrument), ""]
+    return lines
 
 
 def _write_report(run_dir: Path, lines: list[str]) -> str:
@@ -68,7 +75,7 @@ def write_critic_sweep_report(run_dir: str | Path) -> str:
     calib = table[(table["fraction"] == 1.0) & (table["seed"] == 0)]
     cal = calib.pivot_table(index="critic", columns="metric", values="value").reindex(study["calibration"])
     write_report_table(cal.reset_index(), run_dir / "calibration")
-    lines = _header(manifest, "Critic data-size study and calibration")
+    lines = _header(manifest, "Critic data-size study and calibration", run_dir)
     lines += ["Fig. 3: each critic's mean absolute error against its own target (CRITIC: the future rollout "
               "error; H-CRITIC and EXACT-GP: future + history error) on samples of held-out H_critic "
               "episodes, mean and 95 % t interval over seeds.", "",
@@ -134,7 +141,7 @@ def write_action_changes_report(run_dir: str | Path) -> str:
     ax.set_title("model error vs action changes (paper Fig. 2b)")
     ax.legend()
     _save_fig(fig, run_dir / "fig2b.png")
-    lines = _header(manifest, "Model error vs action changes")
+    lines = _header(manifest, "Model error vs action changes", run_dir)
     lines += [f"{len(table)} Algorithm 1 samples; mean open-loop position RMSE per number of action changes "
               "(95 % t interval; counts with fewer than 20 samples are left out of the figure).", "",
               "| segment | changes | samples | mean error (mm) | 95 % CI | mean n |",
@@ -194,7 +201,7 @@ def write_critic_map_report(run_dir: str | Path) -> str:
                       predicted[~inner].mean()))
     fig.colorbar(im, ax=axes, label=f"{cfg['critic']} target / prediction (mm)")
     _save_fig(fig, run_dir / "fig5.png")
-    lines = _header(manifest, "Critic map")
+    lines = _header(manifest, "Critic map", run_dir)
     lines += [f"Held-out Algorithm 1 samples binned by the direction of their action and by {cell} mm cells "
               f"(cells with at least {min_n} samples shown): the model's actual error ({cfg['critic']}'s "
               "target) and the critic's prediction.", "",

@@ -75,9 +75,7 @@ def write_model_sweep_report(run_dir: str | Path) -> str:
         return f"{r['mean']:.3f} [{r['ci_low']:.3f}, {r['ci_high']:.3f}]"
 
     pivot_metrics = ["one_step_rmse_position_mm", "one_step_rmse_load_left_n", *metrics]
-    lines = [f"# Model data-size study: {manifest['scenario']} ({manifest['profile']} profile)", "",
-             f"Command: `{manifest['command']}`  ", f"Scenario hash `{manifest['hash']}`, seed {manifest['seed']}, "
-             f"commit `{manifest['git']['commit']}`{' (dirty)' if manifest['git']['dirty'] else ''}.", "",
+    lines = [*_header(manifest, "Model data-size study", run_dir),
              "Mean and 95 % t interval over seeds (each seed: its own nested subset of episodes and its own "
              "initialization); evaluated on the H_critic episodes, which no model trained on.", "",
              "| % of H_model | episodes | transitions | " + " | ".join(pivot_metrics) + " |",
@@ -103,7 +101,10 @@ def write_model_sweep_report(run_dir: str | Path) -> str:
     missing = int(table["value"].isna().sum())
     n_seeds = int(summary["n_seeds"].min()) if len(summary) else 0
     lines += ["", f"Rows without a value: {missing}. Seeds per fraction: {n_seeds}.", "",
-              "What this does not show: one network size and training recipe (not tuned per fraction); "
-              "RMSE is dominated by the hand's rare snap-through events; a few seeds only.", "",
+              f"Hand: {manifest['resolved']['hand']['model']} (the collection report measures its smoothness). "
+              "What this does not show: one network size and training recipe (not tuned per fraction); one-step "
+              "RMSE over a whole dataset weighs rare large steps (snaps, slips) heavily where a hand has them; the "
+              "4-D state carries no velocity, so a predictor that repeats the last step can beat the model on a "
+              "smooth hand; a few seeds only.", "",
               "![Fig. 2a](fig2a.png)", ""]
     return _write_report(run_dir, lines)

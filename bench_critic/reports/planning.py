@@ -408,7 +408,7 @@ def write_planning_report(run_dir: str | Path) -> str:
     _save_fig(plans_figure(summary, paths, rollouts, plans, problems), run_dir / "plans.png")
     _save_fig(success_figure(summary), run_dir / "success.png")
 
-    lines = _header(manifest, "Planning with competency-aware cost")
+    lines = _header(manifest, "Planning with competency-aware cost", run_dir)
     lines += [f"{len(plans)} plans ({int((plans['status'] == 'solved').sum())} solved) over "
               f"{summary['goal'].nunique()} goals and {summary['variant'].nunique()} variants; "
               f"{rollouts['plan_id'].nunique()} plans were rolled out open loop on the simulated hand "

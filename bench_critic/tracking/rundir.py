@@ -47,6 +47,7 @@ class RunDir:
         }
         path.mkdir(parents=True, exist_ok=True)
         shutil.rmtree(path / "cells", ignore_errors=True)  # a fresh run into an old directory reuses nothing
+        (path / "instrument.json").unlink(missing_ok=True)
         self._write()
 
     @classmethod
