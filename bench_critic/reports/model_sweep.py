@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from bench_critic.reports.critics import _write_report  # noqa: E402
+from bench_critic.reports.critics import _header, _write_report  # noqa: E402
 from bench_critic.reports.intervals import mean_ci  # noqa: E402
 from bench_critic.reports.latex import write_report_table  # noqa: E402
 from bench_critic.tracking.atomic import atomic_write  # noqa: E402
