@@ -10,8 +10,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from bench_critic.reports.intervals import bootstrap_mean_ci, mean_ci, wilson_ci
-from bench_critic.reports.planning import plan_summary, plans_figure, read_problems, write_planning_report
+from bench_critic.reports.intervals import bootstrap_mean_ci, mean_ci, paired_difference, wilson_ci
+from bench_critic.reports.planning import (
+    paired_comparison,
+    plan_summary,
+    plans_figure,
+    read_problems,
+    write_planning_report,
+)
 from bench_critic.tracking.atomic import atomic_write_json
 from bench_critic.tracking.tables import read_table, write_table
 
@@ -282,3 +288,38 @@ def test_latex_tabular_of_a_summary_table():
     tex = latex_tabular(table)
     assert tex.count(r"\begin{tabular}{lll}") == 1 and tex.count(r"\end{tabular}") == 1
     assert r"rate \% & n \\" in tex and r"a\_b\&c & NA & 4 \\" in tex and "H-CRITIC & 12.35 & 3" in tex
+
+
+def test_paired_difference_against_a_brute_force_sign_flip_test():
+    import itertools
+
+    from scipy import stats
+
+    a = np.array([0.9, 0.7, 1.0, 0.4, 0.8, 0.6, 0.3])
+    b = np.array([0.5, 0.7, 0.6, 0.5, 0.2, 0.1, 0.3])
+    d = a - b
+    flips = [abs(np.dot(signs, d)) for signs in itertools.product((-1, 1), repeat=len(d))]
+    expected_p = np.mean(np.array(flips) >= abs(d.sum()) - 1e-12)
+    r = paired_difference(a, b, seed=1)
+    assert r["n_pairs"] == 7 and r["mean_diff"] == pytest.approx(d.mean())
+    assert r["p_value"] == pytest.approx(expected_p)
+    assert r["ci_low"] < d.mean() < r["ci_high"]
+    z = stats.norm.ppf(0.975) + stats.norm.ppf(0.8)
+    assert r["plans_for_power"] == math.ceil((z * d.std(ddof=1) / d.mean()) ** 2)
+    assert paired_difference(a, b, seed=1) == r  # seeded
+    same = paired_difference(a, a)
+    assert same["mean_diff"] == 0 and same["p_value"] == 1.0 and np.isnan(same["plans_for_power"])
+    assert np.isnan(paired_difference([1.0], [0.0])["p_value"])  # one pair: nothing to test
+
+
+def test_paired_comparison_pairs_plans_by_goal_and_seed(tmp_path):
+    plans, rollouts, _ = _tables(PLANS)
+    paired = paired_comparison(plans, rollouts)
+    assert list(paired["variant"]) == ["H-CRITIC"] and paired["baseline"].iloc[0] == "STANDARD"
+    r = paired.iloc[0]
+    # per (goal, seed): H-CRITIC 30, 100, 100, 80 % against STANDARD 0, 0, 30, 0 (unsolved) %
+    assert r["n_pairs"] == 4 and r["success_diff_pts"] == pytest.approx(70.0)
+    assert r["p_value"] == pytest.approx(2 / 16)  # only all-plus and all-minus flips reach |280|
+    assert not r["decided"]
+    md = write_planning_report(_run_dir(tmp_path / "run"))
+    assert "| H-CRITIC | 4 | 70.0 |" in md and (tmp_path / "run" / "paired.csv").is_file()

@@ -79,3 +79,41 @@ def bootstrap_mean_ci(values, level: float = 0.95, resamples: int = 2000, seed: 
     alpha = 1 - level
     low, high = np.quantile(means, [alpha / 2, 1 - alpha / 2])
     return mean, float(low), float(high), n
+
+
+def paired_difference(a, b, level: float = 0.95, resamples: int = 4000, seed: int = 0,
+                      exact_up_to: int = 16) -> dict:
+    """The mean paired difference ``a - b`` with a bootstrap interval over pairs and a two-sided sign-flip
+    permutation p-value (exact for up to ``exact_up_to`` pairs, else ``resamples`` random flips).
+
+    Pairs with a non-finite side are dropped. ``plans_for_power`` is the number of pairs a paired t test
+    needs to detect a difference of this size at the two-sided 5 % level with 80 % power (from the
+    observed spread of the differences); NaN where the difference is 0 or there are fewer than 2 pairs.
+    """
+    a, b = np.asarray(a, dtype=float).ravel(), np.asarray(b, dtype=float).ravel()
+    if len(a) != len(b):
+        raise ValueError(f"paired_difference: {len(a)} values against {len(b)}")
+    d = (a - b)[np.isfinite(a) & np.isfinite(b)]
+    n = len(d)
+    out = {"n_pairs": n, "mean_diff": float(d.mean()) if n else float("nan"), "ci_low": float("nan"),
+           "ci_high": float("nan"), "p_value": float("nan"), "plans_for_power": float("nan")}
+    if n < 2:
+        return out
+    rng = np.random.default_rng(seed)
+    boot = d[rng.integers(0, n, size=(resamples, n))].mean(axis=1)
+    alpha = 1 - level
+    out["ci_low"], out["ci_high"] = (float(q) for q in np.quantile(boot, [alpha / 2, 1 - alpha / 2]))
+    observed = abs(d.sum())
+    if n <= exact_up_to:
+        signs = 1 - 2 * ((np.arange(2**n)[:, None] >> np.arange(n)[None]) & 1)
+    else:
+        signs = rng.choice([-1.0, 1.0], size=(resamples, n))
+    flipped = np.abs(signs @ d)
+    out["p_value"] = float(np.mean(flipped >= observed - 1e-12))
+    sd = float(d.std(ddof=1))
+    if out["mean_diff"] != 0 and sd > 0:
+        z = stats.norm.ppf(0.975) + stats.norm.ppf(0.8)
+        out["plans_for_power"] = float(np.ceil((z * sd / abs(out["mean_diff"])) ** 2))
+    elif out["mean_diff"] != 0:
+        out["plans_for_power"] = 2.0  # no spread at all: the smallest sample with a spread to estimate
+    return out

@@ -22,7 +22,7 @@ from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.patches import Circle, Polygon  # noqa: E402
 
 from bench_critic.reports.critics import _header, _save_fig, _write_report  # noqa: E402
-from bench_critic.reports.intervals import bootstrap_mean_ci, wilson_ci  # noqa: E402
+from bench_critic.reports.intervals import bootstrap_mean_ci, paired_difference, wilson_ci  # noqa: E402
 from bench_critic.reports.latex import tex_escape, write_report_table  # noqa: E402
 from bench_critic.tracking.atomic import atomic_write, atomic_write_text  # noqa: E402
 from bench_critic.tracking.rundir import read_manifest  # noqa: E402
@@ -333,6 +333,51 @@ def _span(values) -> str:
     return str(values[0]) if values[0] == values[-1] else f"{values[0]}-{values[-1]}"
 
 
+def paired_comparison(plans: pd.DataFrame, rollouts: pd.DataFrame, seed: int = 0) -> pd.DataFrame:
+    """Each variant against the baseline (STANDARD, else the first variant), paired by (goal, plan seed).
+
+    A plan's value is the share of its rollouts that reached the goal (0 for a plan that found no
+    solution: it did not get there). Columns: ``variant``, ``baseline``, ``n_pairs``, ``success_diff_pts``
+    (mean paired difference, percentage points) with a bootstrap interval over pairs (``ci_low_pts``,
+    ``ci_high_pts``), ``p_value`` (two-sided sign-flip permutation test), ``plans_for_power`` (pairs a paired
+    t test needs for 80 % power at 5 % against a difference of this size) and ``decided`` (p < 0.05).
+    """
+    variants = _variant_order(plans)
+    baseline = "STANDARD" if "STANDARD" in variants else variants[0]
+    rate = rollouts.assign(success=rollouts["success"].astype(bool)).groupby("plan_id")["success"].mean()
+    per_plan = plans.assign(rate=plans["plan_id"].map(rate).fillna(0.0).astype(float))
+    wide = per_plan.pivot_table(index=["goal", "plan_seed"], columns="variant", values="rate", aggfunc="first")
+    rows = []
+    for v in variants:
+        if v == baseline or v not in wide or baseline not in wide:
+            continue
+        r = paired_difference(100 * wide[v].to_numpy(), 100 * wide[baseline].to_numpy(), seed=seed)
+        rows.append({"variant": v, "baseline": baseline, "n_pairs": r["n_pairs"],
+                     "success_diff_pts": r["mean_diff"], "ci_low_pts": r["ci_low"], "ci_high_pts": r["ci_high"],
+                     "p_value": r["p_value"], "plans_for_power": r["plans_for_power"],
+                     "decided": bool(r["p_value"] < 0.05)})
+    return pd.DataFrame(rows, columns=["variant", "baseline", "n_pairs", "success_diff_pts", "ci_low_pts",
+                                       "ci_high_pts", "p_value", "plans_for_power", "decided"])
+
+
+def _paired_markdown(paired: pd.DataFrame) -> list[str]:
+    if not len(paired):
+        return []
+    base = paired["baseline"].iloc[0]
+    lines = [f"Paired comparison with {base} (same goal, planner seed and rollout seeds; a plan counts as the "
+             "share of its rollouts that reached the goal, an unsolved plan as 0): the difference in success, a "
+             "bootstrap interval over plan pairs, a two-sided sign-flip permutation p-value, and the plan pairs "
+             "a paired test would need for 80 % power at the 5 % level against a difference of this size.", "",
+             f"| variant | pairs | success - {base} (points) | 95 % CI over pairs | p | pairs for 80 % power | "
+             "decided at 5 % |", "| --- | --- | --- | --- | --- | --- | --- |"]
+    for _, r in paired.iterrows():
+        power = "NA" if not np.isfinite(r["plans_for_power"]) else f"{int(r['plans_for_power'])}"
+        lines.append(f"| {r['variant']} | {r['n_pairs']} | {_num(r['success_diff_pts'])} | "
+                     f"{_interval(r['ci_low_pts'], r['ci_high_pts'])} | {_num(r['p_value'], 3)} | {power} | "
+                     f"{'yes' if r['decided'] else 'no'} |")
+    return [*lines, ""]
+
+
 def _convergence(plans: pd.DataFrame, variants: list[str]) -> list[str]:
     """A bullet on whether the planner converged: each solved plan's last improvement against its budget."""
     if "last_improvement_iteration" not in plans.columns:
@@ -347,8 +392,19 @@ def _convergence(plans: pd.DataFrame, variants: list[str]) -> list[str]:
             share = (p["last_improvement_iteration"] / p["iterations"]).to_numpy(float)
             parts.append(f"{v}: median {_num(p['last_improvement_iteration'].median(), 0)} "
                          f"({_num(100 * np.median(share), 0)} % of the budget, latest {_num(100 * share.max(), 0)} %)")
+    late = []
+    for v in variants:
+        rel = []
+        for _, r in solved[solved["variant"] == v].iterrows():
+            trace = json.loads(r["best_cost_trace"]) if isinstance(r["best_cost_trace"], str) else []
+            half = [c for it, _, c in trace if it <= r["iterations"] / 2]
+            if half and half[-1] > 0:
+                rel.append(100 * (1 - trace[-1][2] / half[-1]))
+        if rel:
+            late.append(f"{v}: {_num(np.median(rel), 1)} % (max {_num(max(rel), 1)} %)")
     return ["- Convergence: the iteration of each solved plan's last improvement of its best cost, "
-            + "; ".join(parts) + ". Plans still improving near the end of their budget have not converged."]
+            + "; ".join(parts) + ". How much the best cost still fell in the second half of the budget (median "
+            "over plans): " + "; ".join(late) + ". Plans still improving late have not converged."]
 
 
 def _caveats(summary: pd.DataFrame, plans: pd.DataFrame, rollouts: pd.DataFrame) -> list[str]:
@@ -409,6 +465,8 @@ def write_planning_report(run_dir: str | Path) -> str:
     _save_fig(success_figure(summary), run_dir / "success.png")
 
     lines = _header(manifest, "Planning with competency-aware cost", run_dir)
+    paired = paired_comparison(plans, rollouts, seed=int(manifest.get("seed", 0)))
+    write_report_table(paired, run_dir / "paired")
     lines += [f"{len(plans)} plans ({int((plans['status'] == 'solved').sum())} solved) over "
               f"{summary['goal'].nunique()} goals and {summary['variant'].nunique()} variants; "
               f"{rollouts['plan_id'].nunique()} plans were rolled out open loop on the simulated hand "
@@ -417,7 +475,7 @@ def write_planning_report(run_dir: str | Path) -> str:
               "rollouts' and the plan's object positions (mean over successful rollouts; NA where none "
               "succeeded), each with n and a 95 % interval. Of the two success intervals the bootstrap over "
               "plans is the honest one (rollouts of one plan are correlated); the Wilson interval counts "
-              "rollouts as independent.", "", *md_table, "",
+              "rollouts as independent.", "", *md_table, "", *_paired_markdown(paired),
               "Failed rollouts by outcome:", "",
               "| goal | variant | rollouts | " + " | ".join(FAILURES) + " | other | no RMSE | median time to "
               "first solution (s) |", "| --- | --- | --- | " + " | ".join("---" for _ in FAILURES) +
