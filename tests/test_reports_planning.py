@@ -10,7 +10,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from bench_critic.reports.intervals import bootstrap_mean_ci, mean_ci, paired_difference, wilson_ci
+from bench_critic.reports.intervals import (
+    bca_interval,
+    bootstrap_mean_ci,
+    intra_cluster_correlation,
+    mean_ci,
+    paired_difference,
+    wilson_ci,
+)
 from bench_critic.reports.planning import (
     paired_comparison,
     plan_summary,
@@ -303,7 +310,7 @@ def test_paired_difference_against_a_brute_force_sign_flip_test():
     r = paired_difference(a, b, seed=1)
     assert r["n_pairs"] == 7 and r["mean_diff"] == pytest.approx(d.mean())
     assert r["p_value"] == pytest.approx(expected_p)
-    assert r["ci_low"] < d.mean() < r["ci_high"]
+    assert r["ci_low"] < d.mean() < r["ci_high"] and r["ci_low"] >= d.min() and r["ci_high"] <= d.max()
     z = stats.norm.ppf(0.975) + stats.norm.ppf(0.8)
     assert r["plans_for_power"] == math.ceil((z * d.std(ddof=1) / d.mean()) ** 2)
     assert paired_difference(a, b, seed=1) == r  # seeded
@@ -323,3 +330,37 @@ def test_paired_comparison_pairs_plans_by_goal_and_seed(tmp_path):
     assert not r["decided"]
     md = write_planning_report(_run_dir(tmp_path / "run"))
     assert "| H-CRITIC | 4 | 70.0 |" in md and (tmp_path / "run" / "paired.csv").is_file()
+
+
+def test_the_difference_test_rejects_a_planted_effect_and_not_identical_arms():
+    rng = np.random.default_rng(0)
+    base = rng.uniform(0, 100, 20)
+    better = base + 25 + rng.normal(0, 10, 20)
+    r = paired_difference(better, base, seed=0)
+    assert r["p_value"] < 0.01 and r["ci_low"] > 0 and r["plans_for_power"] <= 20
+    noise = paired_difference(base + rng.normal(0, 10, 20), base, seed=0)
+    assert noise["p_value"] > 0.05 and noise["ci_low"] < 0 < noise["ci_high"]
+
+
+def test_bca_matches_the_percentile_interval_for_symmetric_data_and_shifts_for_skewed():
+    rng = np.random.default_rng(1)
+    sym = rng.normal(0, 1, 200)
+    boot = sym[rng.integers(0, 200, (4000, 200))].mean(axis=1)
+    lo, hi = bca_interval(sym, boot)
+    plo, phi = np.quantile(boot, [0.025, 0.975])
+    assert lo == pytest.approx(plo, abs=0.02) and hi == pytest.approx(phi, abs=0.02)
+    skew = rng.exponential(1.0, 30)
+    boot = skew[rng.integers(0, 30, (4000, 30))].mean(axis=1)
+    lo, hi = bca_interval(skew, boot)
+    plo, phi = np.quantile(boot, [0.025, 0.975])
+    assert lo > plo and hi > phi  # right skew: BCa moves the interval up
+
+
+def test_intra_cluster_correlation_of_identical_and_of_independent_clusters():
+    same = intra_cluster_correlation([1] * 10 + [0] * 10 + [1] * 10, ["a"] * 10 + ["b"] * 10 + ["c"] * 10)
+    assert same["icc"] == pytest.approx(1.0) and same["design_effect"] == pytest.approx(10.0)
+    assert same["effective_n"] == pytest.approx(3.0)  # ten copies of one outcome weigh like one
+    rng = np.random.default_rng(2)
+    values = rng.integers(0, 2, 2000)
+    indep = intra_cluster_correlation(values, np.repeat(np.arange(200), 10))
+    assert indep["icc"] < 0.05 and indep["effective_n"] > 1500

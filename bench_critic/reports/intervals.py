@@ -81,9 +81,56 @@ def bootstrap_mean_ci(values, level: float = 0.95, resamples: int = 2000, seed: 
     return mean, float(low), float(high), n
 
 
+def bca_interval(values: np.ndarray, boot_means: np.ndarray, level: float = 0.95) -> tuple[float, float]:
+    """The bias-corrected and accelerated (BCa) bootstrap interval of the mean of ``values`` from its
+    bootstrap replicates ``boot_means`` (Efron 1987; acceleration from the jackknife). Falls back to the
+    percentile interval where the correction is undefined (all replicates on one side, or no spread)."""
+    v = np.asarray(values, dtype=float)
+    theta = float(v.mean())
+    alpha = 1 - level
+    share_below = (np.sum(boot_means < theta) + 0.5 * np.sum(boot_means == theta)) / len(boot_means)
+    jack = (v.sum() - v) / (len(v) - 1)
+    dev = jack.mean() - jack
+    denom = 6.0 * float(np.sum(dev**2)) ** 1.5
+    if not 0 < share_below < 1 or denom == 0:
+        return tuple(float(q) for q in np.quantile(boot_means, [alpha / 2, 1 - alpha / 2]))
+    z0 = stats.norm.ppf(share_below)
+    acc = float(np.sum(dev**3)) / denom
+    qs = []
+    for z in (stats.norm.ppf(alpha / 2), stats.norm.ppf(1 - alpha / 2)):
+        qs.append(float(stats.norm.cdf(z0 + (z0 + z) / (1 - acc * (z0 + z)))))
+    return tuple(float(q) for q in np.quantile(boot_means, qs))
+
+
+def intra_cluster_correlation(values, clusters) -> dict:
+    """The ANOVA estimate of the intra-cluster correlation of ``values`` (e.g. the success of rollouts of one
+    plan), the design effect 1 + (m - 1) ICC for the mean cluster size m, and the effective sample size
+    n / design effect: how many independent values the correlated ones weigh like."""
+    v = np.asarray(values, dtype=float)
+    labels = np.asarray(clusters, dtype=object).astype(str)
+    _, codes = np.unique(labels, return_inverse=True)
+    k, n = int(codes.max()) + 1 if len(codes) else 0, len(v)
+    out = {"n": n, "clusters": k, "icc": float("nan"), "design_effect": float("nan"), "effective_n": float("nan")}
+    if k < 2 or n <= k:
+        return out
+    sizes = np.bincount(codes).astype(float)
+    means = np.bincount(codes, weights=v) / sizes
+    grand = v.mean()
+    msb = float(np.sum(sizes * (means - grand) ** 2) / (k - 1))
+    msw = float(np.sum((v - means[codes]) ** 2) / (n - k))
+    m0 = (n - np.sum(sizes**2) / n) / (k - 1)
+    if msb + (m0 - 1) * msw == 0:
+        return out
+    icc = (msb - msw) / (msb + (m0 - 1) * msw)
+    icc = float(min(max(icc, 0.0), 1.0))
+    effect = 1 + (sizes.mean() - 1) * icc
+    out.update(icc=icc, design_effect=float(effect), effective_n=float(n / effect))
+    return out
+
+
 def paired_difference(a, b, level: float = 0.95, resamples: int = 4000, seed: int = 0,
                       exact_up_to: int = 16) -> dict:
-    """The mean paired difference ``a - b`` with a bootstrap interval over pairs and a two-sided sign-flip
+    """The mean paired difference ``a - b`` with a BCa bootstrap interval over pairs and a two-sided sign-flip
     permutation p-value (exact for up to ``exact_up_to`` pairs, else ``resamples`` random flips).
 
     Pairs with a non-finite side are dropped. ``plans_for_power`` is the number of pairs a paired t test
@@ -101,8 +148,7 @@ def paired_difference(a, b, level: float = 0.95, resamples: int = 4000, seed: in
         return out
     rng = np.random.default_rng(seed)
     boot = d[rng.integers(0, n, size=(resamples, n))].mean(axis=1)
-    alpha = 1 - level
-    out["ci_low"], out["ci_high"] = (float(q) for q in np.quantile(boot, [alpha / 2, 1 - alpha / 2]))
+    out["ci_low"], out["ci_high"] = bca_interval(d, boot, level)
     observed = abs(d.sum())
     if n <= exact_up_to:
         signs = 1 - 2 * ((np.arange(2**n)[:, None] >> np.arange(n)[None]) & 1)

@@ -22,7 +22,12 @@ from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.patches import Circle, Polygon  # noqa: E402
 
 from bench_critic.reports.critics import _header, _save_fig, _write_report  # noqa: E402
-from bench_critic.reports.intervals import bootstrap_mean_ci, paired_difference, wilson_ci  # noqa: E402
+from bench_critic.reports.intervals import (  # noqa: E402
+    bootstrap_mean_ci,
+    intra_cluster_correlation,
+    paired_difference,
+    wilson_ci,
+)
 from bench_critic.reports.latex import tex_escape, write_report_table  # noqa: E402
 from bench_critic.tracking.atomic import atomic_write, atomic_write_text  # noqa: E402
 from bench_critic.tracking.rundir import read_manifest  # noqa: E402
@@ -360,14 +365,20 @@ def paired_comparison(plans: pd.DataFrame, rollouts: pd.DataFrame, seed: int = 0
                                        "ci_high_pts", "p_value", "plans_for_power", "decided"])
 
 
-def _paired_markdown(paired: pd.DataFrame) -> list[str]:
+def _paired_markdown(paired: pd.DataFrame, rollouts: pd.DataFrame) -> list[str]:
     if not len(paired):
         return []
     base = paired["baseline"].iloc[0]
+    icc = intra_cluster_correlation(rollouts["success"].astype(float), rollouts["plan_id"])
+    weigh = ("" if not np.isfinite(icc["icc"]) else
+             f" Rollouts of one plan are correlated: intra-plan correlation of success {icc['icc']:.2f}, design "
+             f"effect {icc['design_effect']:.1f}, so the {icc['n']} rollouts weigh like "
+             f"{icc['effective_n']:.0f} independent ones -- the plans are what count.")
     lines = [f"Paired comparison with {base} (same goal, planner seed and rollout seeds; a plan counts as the "
              "share of its rollouts that reached the goal, an unsolved plan as 0): the difference in success, a "
-             "bootstrap interval over plan pairs, a two-sided sign-flip permutation p-value, and the plan pairs "
-             "a paired test would need for 80 % power at the 5 % level against a difference of this size.", "",
+             "BCa bootstrap interval over plan pairs, a two-sided sign-flip permutation p-value, and the plan "
+             "pairs a paired test would need for 80 % power at the 5 % level against a difference of this size."
+             + weigh, "",
              f"| variant | pairs | success - {base} (points) | 95 % CI over pairs | p | pairs for 80 % power | "
              "decided at 5 % |", "| --- | --- | --- | --- | --- | --- | --- |"]
     for _, r in paired.iterrows():
@@ -475,7 +486,7 @@ def write_planning_report(run_dir: str | Path) -> str:
               "rollouts' and the plan's object positions (mean over successful rollouts; NA where none "
               "succeeded), each with n and a 95 % interval. Of the two success intervals the bootstrap over "
               "plans is the honest one (rollouts of one plan are correlated); the Wilson interval counts "
-              "rollouts as independent.", "", *md_table, "", *_paired_markdown(paired),
+              "rollouts as independent.", "", *md_table, "", *_paired_markdown(paired, rollouts),
               "Failed rollouts by outcome:", "",
               "| goal | variant | rollouts | " + " | ".join(FAILURES) + " | other | no RMSE | median time to "
               "first solution (s) |", "| --- | --- | --- | " + " | ".join("---" for _ in FAILURES) +
