@@ -1,6 +1,7 @@
 # The paper's Fig. 4 benchmark: the goal hidden inside a horseshoe obstacle, little clearance to enter
-# it. Values for the first (rigid-palm) hand's smaller workspace are under `hands:`. Every variant plans from the same grasp with the same model, classifier and seeds; each plan is
-# rolled out 10 times on the hand.
+# it. Every variant plans from the same grasp with the same model, classifier and seeds; each plan is
+# rolled out 10 times on the hand. Values for the first (rigid-palm) hand's smaller workspace are under
+# `hands:`.
 name: horseshoe
 description: Goal region inside a horseshoe obstacle (paper Fig. 4).
 kind: planning
@@ -33,6 +34,9 @@ planning:
   # steps on held-out episodes (the default model, measured with bench_critic.models.evaluate).
   clearance_mm: 1.5
   failure_threshold: 0.5
+  # At 4,000 iterations STANDARD's and H-CRITIC's best cost falls by under 1 % in the second half of the
+  # budget (converged); the other critic costs' still falls by 5-18 % (results/horseshoe/default/report.md,
+  # "Convergence"): the moving-average cost keeps rewarding more, shorter edges.
   planner:
     iterations: 4000
 hands:
