@@ -4,8 +4,9 @@ Frame: the palm at the origin, fingers hanging along -y, gravity along -y, all m
 The hand is one fixed-base multibody (palm + four revolute links: left proximal, left distal, right
 proximal, right distal) so that one call reads and one call drives all four joints every physics step.
 With ``palm_pad`` the rigid palm gives way to a fifth link, a spring-loaded pad on a prismatic joint along
-y (its spring is applied with the tendon law, every physics step). The object is a cylinder on a planar chain (prismatic x, prismatic y, revolute z) with near-massless,
-non-colliding intermediate links, so it moves in the finger plane only.
+y (its spring is applied with the tendon law, every physics step). The object is a cylinder on a planar
+chain (prismatic x, prismatic y, revolute z) with near-massless, non-colliding intermediate links, so it
+moves in the finger plane only.
 """
 
 from __future__ import annotations

@@ -8,8 +8,9 @@ distal joints against their springs:
 
 applied with ``TORQUE_CONTROL`` before every ``stepSimulation`` -- the finger shape is never commanded,
 it adapts to contact (the T42's passive adaptation). A palm pad, where the design has one, is pushed
-down by its spring in the same call: f = -(f_0 + k_p s) - c_p ds for travel s above its rest. The state is the object position (x, y) in mm in
-the finger plane and the two measured tendon tensions (N), averaged over the end of the control period.
+down by its spring in the same call: f = -(f_0 + k_p s) - c_p ds for travel s above its rest. The state
+is the object position (x, y) in mm in the finger plane and the two measured tendon tensions (N),
+averaged over the end of the control period.
 """
 
 from __future__ import annotations
