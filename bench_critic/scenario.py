@@ -19,11 +19,11 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import Field, ValidationError, model_validator
 
+from bench_critic.config_base import Strict
 from bench_critic.critics.config import CriticsConfig
 from bench_critic.data.config import DataConfig
 from bench_critic.experiments.config import KINDS, STUDY_SECTIONS, CriticMapConfig, CriticSweepConfig, ModelSweepConfig
 from bench_critic.hand.config import HandConfig
-from bench_critic.hand.params import Strict
 from bench_critic.hashing import config_hash
 from bench_critic.models.config import ModelsConfig
 from bench_critic.planning.config import PlanningConfig

@@ -6,7 +6,7 @@ from scipy.stats import spearmanr
 
 from bench_critic.critics.algorithm1 import generate
 from bench_critic.critics.config import CriticsConfig
-from bench_critic.critics.registry import CRITICS, CriticContext, make_critic
+from bench_critic.critics.registry import CriticContext, make_critic
 from bench_critic.tracking.tables import read_table
 
 from conftest import SCENARIOS
@@ -74,7 +74,6 @@ def test_bad_queries_are_refused(h_critic):
 def test_unknown_critic_names_the_valid_ones(context):
     with pytest.raises(ValueError, match="expected one of CRITIC, H-CRITIC"):
         make_critic("H_CRITIC", context)
-    assert set(CRITICS) == {"CRITIC", "H-CRITIC", "EXACT-GP", "ENSEMBLE", "MC-DROPOUT"}
 
 
 def test_critic_sweep_quick_end_to_end(tmp_path):

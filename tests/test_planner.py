@@ -103,11 +103,21 @@ def test_critic_cost_routes_through_the_low_error_half(bad_sign):
 
 
 def test_cumulative_moving_average_of_edge_costs():
-    critic = make_cost("CRITIC", HalfPlaneCritic(1.0))
-    plan = solve(critic, 800, seed=2)
-    costs = plan.segment_costs
-    assert plan.cost == pytest.approx(costs.mean())  # eq. 2 unrolled is the plain mean of eq. 1's edge costs
-    assert np.all(plan.step_edge_costs() == np.repeat(costs, plan.segment_durations))
+    """The plan's edge costs and its cost, recomputed from its states alone: each segment's edge cost is the
+    critic's answer at the segment's start state (5 above the x axis, 1 below), and eq. 2 unrolled over the
+    path is the running mean of eq. 1's edge costs."""
+    plan = solve(make_cost("CRITIC", HalfPlaneCritic(1.0)), 800, seed=2)
+    assert plan.solved
+    starts = np.r_[0, np.cumsum(plan.segment_durations)[:-1]]
+    expected = np.where(plan.states[starts, 1] > 0, 5.0, 1.0)
+    np.testing.assert_array_equal(plan.segment_costs, expected)
+    running = 0.0
+    for k, c in enumerate(expected, start=1):  # c_k = c_{k-1} + (e_k - c_{k-1}) / k
+        running += (c - running) / k
+    assert plan.cost == pytest.approx(running)
+    per_step = plan.step_edge_costs()
+    assert len(per_step) == len(plan.actions)
+    np.testing.assert_array_equal(per_step[starts], expected)
 
 
 def test_same_seed_same_plan_and_batching_changes_nothing():

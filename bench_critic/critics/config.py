@@ -6,9 +6,7 @@ from typing import Annotated
 
 from pydantic import Field, model_validator
 
-from bench_critic.hand.params import Strict
-
-PositiveInt = Annotated[int, Field(gt=0)]
+from bench_critic.config_base import PositiveInt, Strict
 
 # The critic variants, as scenarios and tables spell them (critics/registry.py builds each one).
 CRITIC_NAMES = ("CRITIC", "H-CRITIC", "EXACT-GP", "ENSEMBLE", "MC-DROPOUT")

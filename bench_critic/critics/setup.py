@@ -45,7 +45,8 @@ def _save(path: Path, samples: CriticSamples) -> None:
     atomic_write(path, write)
 
 
-def _load(path: Path) -> CriticSamples | None:
+def load_samples(path: Path) -> CriticSamples | None:
+    """The critic samples stored in ``path``, or None if the file is missing, unreadable or inconsistent."""
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {f: z[f] for f in FIELDS}
@@ -65,7 +66,7 @@ def critic_samples(model: TransitionModel, dataset: Dataset, episodes, count: in
                        "n_range": list(cfg.n_range), "n_history": cfg.n_history, "seed": sc.seed, "name": name})
     path = Path(cache_root) / "critic_data" / f"{key}.npz" if cache_root else None
     if path is not None and path.is_file():
-        cached = _load(path)
+        cached = load_samples(path)
         if cached is not None and len(cached) == count:
             return cached
     samples = generate(model, dataset.subset(episodes), count, cfg.n_range, cfg.n_history,

@@ -6,10 +6,8 @@ from typing import Annotated
 
 from pydantic import Field
 
+from bench_critic.config_base import PositiveInt, Strict
 from bench_critic.data.policy import PolicyConfig
-from bench_critic.hand.params import Strict
-
-PositiveInt = Annotated[int, Field(gt=0)]
 
 
 class SplitConfig(Strict):

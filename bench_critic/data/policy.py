@@ -7,9 +7,9 @@ from typing import Annotated
 import numpy as np
 from pydantic import Field, model_validator
 
-from bench_critic.hand.params import Fraction, Strict
+from bench_critic.config_base import Fraction, PositiveInt, Strict
 
-StepCount = Annotated[int, Field(gt=0)]
+StepCount = PositiveInt
 
 
 class PolicyConfig(Strict):

@@ -122,16 +122,17 @@ def _write_table(path: Path, table: pd.DataFrame, metadata: dict[str, str]) -> N
     atomic_write(path, lambda p: pq.write_table(arrow, p, write_page_checksum=True))
 
 
-def _read_table(path: Path) -> pa.Table:
+def read_checked_table(path: Path) -> pa.Table:
+    """A parquet file of the cache, its page checksums verified (a changed byte fails instead of loading)."""
     return pq.read_table(path, page_checksum_verification=True)
 
 
-def _read_episode(path: Path, index: int) -> pd.DataFrame | None:
+def read_episode(path: Path, index: int) -> pd.DataFrame | None:
     """The episode file's table, or None if it is missing, unreadable or not episode ``index``."""
     if not path.is_file():
         return None
     try:
-        arrow = _read_table(path)
+        arrow = read_checked_table(path)
         meta = arrow.schema.metadata or {}
         if meta.get(b"bench_critic.episode") != str(index).encode() or list(arrow.column_names) != list(COLUMNS):
             return None
@@ -181,7 +182,7 @@ class Collector:
             meta = json.loads(meta_path.read_text())
             if meta.get("sha256") != sha256_file(table_path):
                 return None
-            return Dataset(_read_table(table_path).to_pandas(), meta)
+            return Dataset(read_checked_table(table_path).to_pandas(), meta)
         except (OSError, ValueError, pa.ArrowException):
             return None
 
@@ -196,7 +197,7 @@ class Collector:
         tables: dict[int, pd.DataFrame] = {}
         missing = []
         for i in range(self.n_episodes):
-            t = _read_episode(self.episode_path(i), i)
+            t = read_episode(self.episode_path(i), i)
             if t is None:
                 missing.append(i)
             else:
@@ -225,7 +226,7 @@ class Collector:
         path = self.dir / "arcs.parquet"
         if path.is_file():
             try:
-                return _read_table(path).to_pandas()
+                return read_checked_table(path).to_pandas()
             except (OSError, pa.ArrowException):
                 pass
         arcs = quasi_static_arcs(self.scenario.hand, self.scenario.seed)

@@ -32,11 +32,11 @@ def report(run_dir: str | Path) -> str:
     run_dir = Path(run_dir)
     manifest = read_manifest(run_dir)
     table_path = Path(manifest["dataset"])
-    from bench_critic.data.store import Dataset, _read_table
+    from bench_critic.data.store import Dataset, read_checked_table
 
     meta = json.loads(table_path.with_suffix(".json").read_text())
-    dataset = Dataset(_read_table(table_path).to_pandas(), meta)
-    arcs = _read_table(table_path.parent / "arcs.parquet").to_pandas()
+    dataset = Dataset(read_checked_table(table_path).to_pandas(), meta)
+    arcs = read_checked_table(table_path.parent / "arcs.parquet").to_pandas()
     return write_collection_report(dataset, arcs, manifest.get("collection", {}), run_dir, manifest["command"],
                                    scenario=manifest["scenario"], seed=manifest["seed"],
                                    instrument=read_instrument(run_dir))

@@ -6,7 +6,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field, field_validator
 
-from bench_critic.hand.params import Strict
+from bench_critic.config_base import Strict
 
 # Every kind `bench-critic run` knows; each has one module in this package (see REGISTRY there).
 KINDS = Literal["collect", "model_data_sweep", "critic_data_sweep", "action_changes", "critic_map", "planning"]

@@ -2,14 +2,11 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from pydantic import BaseModel, field_validator, model_validator
 
-from pydantic import BaseModel, Field, field_validator, model_validator
-
-from bench_critic.hand.params import Fraction, HandParams, PositiveFloat, RelativeRanges, Strict
+from bench_critic.config_base import Fraction, PositiveFloat, PositiveInt, Strict
+from bench_critic.hand.params import HandParams, RelativeRanges
 from bench_critic.hand.spec import DEFAULT_HAND, HANDS, HandModel, SystemSpec, get_hand
-
-PositiveInt = Annotated[int, Field(gt=0)]
 
 
 class VariationConfig(Strict):

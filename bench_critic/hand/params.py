@@ -9,16 +9,9 @@ from __future__ import annotations
 from typing import Annotated
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
-PositiveFloat = Annotated[float, Field(gt=0)]
-Fraction = Annotated[float, Field(ge=0, lt=1)]
-
-
-class Strict(BaseModel):
-    """Base of every config model: unknown keys are rejected, instances are immutable."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
+from bench_critic.config_base import Fraction, PositiveFloat, Strict
 
 
 class HandParams(Strict):

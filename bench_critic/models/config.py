@@ -6,9 +6,8 @@ from typing import Annotated
 
 from pydantic import Field
 
-from bench_critic.hand.params import Strict
+from bench_critic.config_base import PositiveInt, Strict
 
-PositiveInt = Annotated[int, Field(gt=0)]
 Probability = Annotated[float, Field(ge=0, lt=1)]
 
 

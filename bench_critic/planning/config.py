@@ -6,11 +6,9 @@ from typing import Annotated
 
 from pydantic import Field, model_validator
 
-from bench_critic.hand.params import Strict
+from bench_critic.config_base import PositiveFloat, PositiveInt, Strict
 from bench_critic.planning.geometry import Circle, Obstacle, Polygon, horseshoe
 
-PositiveInt = Annotated[int, Field(gt=0)]
-PositiveFloat = Annotated[float, Field(gt=0)]
 Point = tuple[float, float]
 
 # The planning variants, as scenarios and tables spell them: STANDARD minimizes path length, the others

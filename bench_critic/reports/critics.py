@@ -11,38 +11,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from bench_critic.reports.common import report_header, save_fig, write_report  # noqa: E402
 from bench_critic.reports.intervals import mean_ci  # noqa: E402
 from bench_critic.reports.latex import write_report_table  # noqa: E402
-from bench_critic.tracking.atomic import atomic_write, atomic_write_text  # noqa: E402
 from bench_critic.tracking.rundir import read_manifest  # noqa: E402
 from bench_critic.tracking.tables import read_table  # noqa: E402
-
-
-def _header(manifest: dict, title: str, run_dir: Path | None = None) -> list[str]:
-    """Title, command, provenance and the instrument line of a run's report."""
-    from bench_critic.evaluation.instrument import instrument_summary, read_instrument
-
-    git = manifest.get("git", {})
-    lines = [f"# {title}: {manifest['scenario']} ({manifest['profile']} profile)", "",
-             f"Command: `{manifest['command']}`  ",
-             f"Scenario hash `{manifest['hash']}`, seed {manifest['seed']}, commit `{git.get('commit')}`"
-             f"{' (dirty)' if git.get('dirty') else ''}.", ""]
-    instrument = read_instrument(run_dir) if run_dir is not None else None
-    if instrument:
-        lines += [instrument_summary(instrument), ""]
-    return lines
-
-
-def _write_report(run_dir: Path, lines: list[str]) -> str:
-    """Write ``lines`` as ``run_dir/report.md`` (atomically) and return the markdown."""
-    md = "\n".join(lines)
-    atomic_write_text(run_dir / "report.md", md)
-    return md
-
-
-def _save_fig(fig, path: Path) -> None:
-    atomic_write(path, lambda p: fig.savefig(p, dpi=110, format="png"))
-    plt.close(fig)
 
 
 def write_critic_sweep_report(run_dir: str | Path) -> str:
@@ -70,12 +43,12 @@ def write_critic_sweep_report(run_dir: str | Path) -> str:
     ax.set_ylabel("mean |e - e_hat| on held-out samples (mm)")
     ax.set_title("critic prediction error vs its data (paper Fig. 3)")
     ax.legend()
-    _save_fig(fig, run_dir / "fig3.png")
+    save_fig(fig, run_dir / "fig3.png")
 
     calib = table[(table["fraction"] == 1.0) & (table["seed"] == 0)]
     cal = calib.pivot_table(index="critic", columns="metric", values="value").reindex(study["calibration"])
     write_report_table(cal.reset_index(), run_dir / "calibration")
-    lines = _header(manifest, "Critic data-size study and calibration", run_dir)
+    lines = report_header(manifest, "Critic data-size study and calibration", run_dir)
     lines += ["Fig. 3: each critic's mean absolute error against its own target (CRITIC: the future rollout "
               "error; H-CRITIC and EXACT-GP: future + history error) on samples of held-out H_critic "
               "episodes, mean and 95 % t interval over seeds.", "",
@@ -118,7 +91,7 @@ def write_critic_sweep_report(run_dir: str | Path) -> str:
               "What this does not show: K, the kernel and the hyperparameter subsample were not tuned per "
               "fraction; one transition model; the critics' value for planning is the planner's to show.", "",
               "![Fig. 3](fig3.png)", ""]
-    return _write_report(run_dir, lines)
+    return write_report(run_dir, lines)
 
 
 def write_action_changes_report(run_dir: str | Path) -> str:
@@ -140,8 +113,8 @@ def write_action_changes_report(run_dir: str | Path) -> str:
     ax.set_ylabel("model open-loop position RMSE (mm)")
     ax.set_title("model error vs action changes (paper Fig. 2b)")
     ax.legend()
-    _save_fig(fig, run_dir / "fig2b.png")
-    lines = _header(manifest, "Model error vs action changes", run_dir)
+    save_fig(fig, run_dir / "fig2b.png")
+    lines = report_header(manifest, "Model error vs action changes", run_dir)
     lines += [f"{len(table)} Algorithm 1 samples; mean open-loop position RMSE per number of action changes "
               "(95 % t interval; counts with fewer than 20 samples are left out of the figure).", "",
               "| segment | changes | samples | mean error (mm) | 95 % CI | mean n |",
@@ -152,7 +125,7 @@ def write_action_changes_report(run_dir: str | Path) -> str:
     lines += ["", "What this does not show: more changes go with longer segments in the future case (n is "
               "drawn per sample), so part of the trend is length; the 'mean n' column shows how much.", "",
               "![Fig. 2b](fig2b.png)", ""]
-    return _write_report(run_dir, lines)
+    return write_report(run_dir, lines)
 
 
 def _binned(t: pd.DataFrame, column: str, cell: float, min_samples: int):
@@ -200,8 +173,8 @@ def write_critic_map_report(run_dir: str | Path) -> str:
         stats.append((direction, len(t), actual[inner].mean(), actual[~inner].mean(), predicted[inner].mean(),
                       predicted[~inner].mean()))
     fig.colorbar(im, ax=axes, label=f"{cfg['critic']} target / prediction (mm)")
-    _save_fig(fig, run_dir / "fig5.png")
-    lines = _header(manifest, "Critic map", run_dir)
+    save_fig(fig, run_dir / "fig5.png")
+    lines = report_header(manifest, "Critic map", run_dir)
     lines += [f"Held-out Algorithm 1 samples binned by the direction of their action and by {cell} mm cells "
               f"(cells with at least {min_n} samples shown): the model's actual error ({cfg['critic']}'s "
               "target) and the critic's prediction.", "",
@@ -226,4 +199,4 @@ def write_critic_map_report(run_dir: str | Path) -> str:
               f"above 1 (here {ratio_actual:.2f} for the model's actual error, {ratio_pred:.2f} for the critic's "
               "prediction).", "",
               "![Fig. 5](fig5.png)", ""]
-    return _write_report(run_dir, lines)
+    return write_report(run_dir, lines)

@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from bench_critic.reports.critics import _header, _write_report  # noqa: E402
+from bench_critic.reports.common import report_header, write_report  # noqa: E402
 from bench_critic.reports.intervals import mean_ci  # noqa: E402
 from bench_critic.reports.latex import write_report_table  # noqa: E402
 from bench_critic.tracking.atomic import atomic_write  # noqa: E402
@@ -75,7 +75,7 @@ def write_model_sweep_report(run_dir: str | Path) -> str:
         return f"{r['mean']:.3f} [{r['ci_low']:.3f}, {r['ci_high']:.3f}]"
 
     pivot_metrics = ["one_step_rmse_position_mm", "one_step_rmse_load_left_n", *metrics]
-    lines = [*_header(manifest, "Model data-size study", run_dir),
+    lines = [*report_header(manifest, "Model data-size study", run_dir),
              "Mean and 95 % t interval over seeds (each seed: its own nested subset of episodes and its own "
              "initialization); evaluated on the H_critic episodes, which no model trained on.", "",
              "| % of H_model | episodes | transitions | " + " | ".join(pivot_metrics) + " |",
@@ -107,4 +107,4 @@ def write_model_sweep_report(run_dir: str | Path) -> str:
               "4-D state carries no velocity, so a predictor that repeats the last step can beat the model on a "
               "smooth hand; a few seeds only.", "",
               "![Fig. 2a](fig2a.png)", ""]
-    return _write_report(run_dir, lines)
+    return write_report(run_dir, lines)

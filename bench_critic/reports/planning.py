@@ -21,7 +21,7 @@ import pandas as pd  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 from matplotlib.patches import Circle, Polygon  # noqa: E402
 
-from bench_critic.reports.critics import _header, _save_fig, _write_report  # noqa: E402
+from bench_critic.reports.common import report_header, save_fig, write_report  # noqa: E402
 from bench_critic.reports.intervals import (  # noqa: E402
     bootstrap_mean_ci,
     intra_cluster_correlation,
@@ -472,10 +472,10 @@ def write_planning_report(run_dir: str | Path) -> str:
     atomic_write_text(run_dir / "table1.tex", table1_tex(summary))
     md_table = _table1_markdown(summary)
     atomic_write_text(run_dir / "table1.md", "\n".join(md_table) + "\n")
-    _save_fig(plans_figure(summary, paths, rollouts, plans, problems), run_dir / "plans.png")
-    _save_fig(success_figure(summary), run_dir / "success.png")
+    save_fig(plans_figure(summary, paths, rollouts, plans, problems), run_dir / "plans.png")
+    save_fig(success_figure(summary), run_dir / "success.png")
 
-    lines = _header(manifest, "Planning with competency-aware cost", run_dir)
+    lines = report_header(manifest, "Planning with competency-aware cost", run_dir)
     paired = paired_comparison(plans, rollouts, seed=int(manifest.get("seed", 0)))
     write_report_table(paired, run_dir / "paired")
     lines += [f"{len(plans)} plans ({int((plans['status'] == 'solved').sum())} solved) over "
@@ -499,4 +499,4 @@ def write_planning_report(run_dir: str | Path) -> str:
               "(yellow), obstacles grey, goal magenta (success radius dashed), start white (paper Figs. 4, 7):", "",
               "![plans](plans.png)", "", "![success rate](success.png)", "", "## What this does not show", "",
               *_caveats(summary, plans, rollouts), ""]
-    return _write_report(run_dir, lines)
+    return write_report(run_dir, lines)

@@ -55,7 +55,7 @@ def entries(root: str | Path) -> list[Entry]:
 
 
 def _verify_episodes(path: Path) -> list[str]:
-    from bench_critic.data.store import _read_episode
+    from bench_critic.data.store import read_episode
 
     problems = []
     for meta_path in sorted(path.glob("dataset-*.json")):
@@ -70,7 +70,7 @@ def _verify_episodes(path: Path) -> list[str]:
         elif sha256_file(table) != expected:
             problems.append(f"{table.name}: sha256 differs from {meta_path.name}")
     for ep in sorted(path.glob("ep_*.parquet")):
-        if _read_episode(ep, int(ep.stem.split("_")[1])) is None:
+        if read_episode(ep, int(ep.stem.split("_")[1])) is None:
             problems.append(f"{ep.name}: corrupt or partial")
     return problems
 
@@ -92,9 +92,9 @@ def _verify_model(path: Path) -> list[str]:
 
 
 def _verify_critic_data(path: Path) -> list[str]:
-    from bench_critic.critics.setup import _load
+    from bench_critic.critics.setup import load_samples
 
-    return [] if _load(path) is not None else [f"{path.name}: corrupt or partial"]
+    return [] if load_samples(path) is not None else [f"{path.name}: corrupt or partial"]
 
 
 def verify(entry: Entry) -> list[str]:

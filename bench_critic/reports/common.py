@@ -1,0 +1,40 @@
+"""What every report shares: its header (title, command, provenance, the instrument line), writing the
+markdown, saving a figure."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from bench_critic.tracking.atomic import atomic_write, atomic_write_text  # noqa: E402
+
+
+def report_header(manifest: dict, title: str, run_dir: Path | None = None) -> list[str]:
+    """Title, command, provenance and the instrument line of a run's report."""
+    from bench_critic.evaluation.instrument import instrument_summary, read_instrument
+
+    git = manifest.get("git", {})
+    lines = [f"# {title}: {manifest['scenario']} ({manifest['profile']} profile)", "",
+             f"Command: `{manifest['command']}`  ",
+             f"Scenario hash `{manifest['hash']}`, seed {manifest['seed']}, commit `{git.get('commit')}`"
+             f"{' (dirty)' if git.get('dirty') else ''}.", ""]
+    instrument = read_instrument(run_dir) if run_dir is not None else None
+    if instrument:
+        lines += [instrument_summary(instrument), ""]
+    return lines
+
+
+def write_report(run_dir: Path, lines: list[str]) -> str:
+    """Write ``lines`` as ``run_dir/report.md`` (atomically) and return the markdown."""
+    md = "\n".join(lines)
+    atomic_write_text(run_dir / "report.md", md)
+    return md
+
+
+def save_fig(fig, path: Path) -> None:
+    atomic_write(path, lambda p: fig.savefig(p, dpi=110, format="png"))
+    plt.close(fig)
