@@ -11,7 +11,6 @@ field path and what was expected.
 
 from __future__ import annotations
 
-import copy
 import json
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -19,7 +18,7 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import Field, ValidationError, model_validator
 
-from bench_critic.config_base import Strict
+from bench_critic.config_base import Strict, deep_merge
 from bench_critic.critics.config import CriticsConfig
 from bench_critic.data.config import DataConfig
 from bench_critic.experiments.config import KINDS, STUDY_SECTIONS, CriticMapConfig, CriticSweepConfig, ModelSweepConfig
@@ -97,17 +96,6 @@ class Scenario(Strict):
         return config_hash(self.model_dump(mode="json", exclude={"execution", "description"}))
 
 
-def deep_merge(base: dict, override: dict) -> dict:
-    """``override`` merged into a copy of ``base``: mappings merge key by key, anything else replaces."""
-    out = copy.deepcopy(base)
-    for key, value in override.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = deep_merge(out[key], value)
-        else:
-            out[key] = copy.deepcopy(value)
-    return out
-
-
 def _read_yaml(path: Path) -> dict:
     try:
         text = path.read_text(encoding="utf-8")
@@ -162,16 +150,22 @@ def _format_errors(path: Path, profile: str, err: ValidationError) -> str:
     return "\n".join(lines)
 
 
+def _pop_sections(path: Path, data: dict, key: str, known, noun: str) -> dict:
+    """Pop ``data[key]``, a mapping of named override sections, checking that every name is ``known``."""
+    sections = data.pop(key, {}) or {}
+    if not isinstance(sections, dict):
+        raise ScenarioError(f"{path}: {key}: expected a mapping of {noun} name to overrides")
+    unknown = sorted(set(sections) - set(known))
+    if unknown:
+        raise ScenarioError(f"{path}: {key}: unknown {noun} {unknown[0]!r}; expected one of {', '.join(known)}")
+    return sections
+
+
 def _apply_hand(path: Path, data: dict, hand: str | None) -> dict:
     """``data`` with the ``hands`` overrides of the hand it runs on (``hand``, else its ``hand.model``)."""
     from bench_critic.hand.spec import DEFAULT_HAND, HANDS
 
-    per_hand = data.pop("hands", {}) or {}
-    if not isinstance(per_hand, dict):
-        raise ScenarioError(f"{path}: hands: expected a mapping of hand model to overrides")
-    unknown = sorted(set(per_hand) - set(HANDS))
-    if unknown:
-        raise ScenarioError(f"{path}: hands: unknown hand model {unknown[0]!r}; expected one of {', '.join(HANDS)}")
+    per_hand = _pop_sections(path, data, "hands", HANDS, "hand model")
     if hand is not None:
         data = deep_merge(data, {"hand": {"model": hand}})
     section = data.get("hand") if isinstance(data.get("hand"), dict) else {}
@@ -193,12 +187,7 @@ def resolve_dict(path: str | Path, profile: str = "default", hand: str | None = 
     if profile not in PROFILES:
         raise ScenarioError(f"{path}: unknown profile {profile!r}; expected one of {', '.join(PROFILES)}")
     data = _apply_hand(path, _resolve_parts(path), hand)
-    profiles = data.pop("profiles", {}) or {}
-    if not isinstance(profiles, dict):
-        raise ScenarioError(f"{path}: profiles: expected a mapping of profile name to overrides")
-    unknown = sorted(set(profiles) - set(PROFILES))
-    if unknown:
-        raise ScenarioError(f"{path}: profiles: unknown profile {unknown[0]!r}; expected one of {', '.join(PROFILES)}")
+    profiles = _pop_sections(path, data, "profiles", PROFILES, "profile")
     if profile != "default" and profile not in profiles:
         defined = ", ".join(["default", *sorted(profiles)])
         raise ProfileNotDefined(f"{path}: profile {profile!r} is not defined in this scenario (defined: {defined})")

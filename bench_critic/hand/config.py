@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pydantic import BaseModel, field_validator, model_validator
 
-from bench_critic.config_base import Fraction, PositiveFloat, PositiveInt, Strict
+from bench_critic.config_base import Fraction, PositiveFloat, PositiveInt, Strict, deep_merge
 from bench_critic.hand.params import HandParams, RelativeRanges
 from bench_critic.hand.spec import DEFAULT_HAND, HANDS, HandModel, SystemSpec, get_hand
 
@@ -91,13 +91,6 @@ class FailureConfig(Strict):
         return self
 
 
-def _merge(base: dict, override: dict) -> dict:
-    out = dict(base)
-    for key, value in override.items():
-        out[key] = _merge(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
-    return out
-
-
 class HandConfig(Strict):
     """Everything that determines one simulated hand's behaviour.
 
@@ -116,7 +109,7 @@ class HandConfig(Strict):
     @classmethod
     def for_model(cls, name: str = DEFAULT_HAND, **sections) -> HandConfig:
         """The config of hand design ``name``: its values, then ``sections`` (nested mappings) over them."""
-        return cls.model_validate(_merge({**get_hand(name).overrides, "model": name}, sections))
+        return cls.model_validate(deep_merge({**get_hand(name).overrides, "model": name}, sections))
 
     @model_validator(mode="after")
     def _design_values_given(self) -> HandConfig:
