@@ -18,6 +18,7 @@ from scipy import ndimage
 
 from bench_critic.data.store import Dataset
 from bench_critic.models.evaluate import regular_transitions, rollout_position_rmse, rollout_windows
+from bench_critic.planning.problem import Workspace
 from bench_critic.seeding import generator
 
 LARGE_STEP_MM = 1.0
@@ -52,16 +53,13 @@ def smoothness(table: pd.DataFrame, large_mm: float = LARGE_STEP_MM) -> dict:
 def workspace_extent(table: pd.DataFrame, cell_mm: float = 1.0, min_visits: int = 20) -> dict:
     """The 1st-99th percentile width and height of the visited positions, and the region's connectivity.
 
-    Cells of ``cell_mm`` visited at least ``min_visits`` times are the often-visited region; it is
-    connected when one 8-connected component holds (nearly) all of them.
+    Cells of ``cell_mm`` visited at least ``min_visits`` times (the planner's ``Workspace`` estimate) are the
+    often-visited region; it is connected when one 8-connected component holds (nearly) all of them.
     """
     x, y = table["x_mm"].to_numpy(float), table["y_mm"].to_numpy(float)
     (x1, x99), (y1, y99) = np.percentile(x, [1, 99]), np.percentile(y, [1, 99])
-    ix = np.floor((x - x.min()) / cell_mm).astype(int)
-    iy = np.floor((y - y.min()) / cell_mm).astype(int)
-    counts = np.zeros((ix.max() + 1, iy.max() + 1), dtype=int)
-    np.add.at(counts, (ix, iy), 1)
-    occupied = counts >= min_visits
+    # The planner's own workspace estimate: the region measured is the region planned in.
+    occupied = Workspace.from_positions(np.column_stack([x, y]), cell_mm, min_visits).mask
     labels, n = ndimage.label(occupied, structure=np.ones((3, 3)))
     sizes = np.bincount(labels.ravel())[1:] if n else np.zeros(0)
     largest = float(sizes.max() / sizes.sum()) if n else 0.0

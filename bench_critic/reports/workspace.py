@@ -11,18 +11,18 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from bench_critic.planning.problem import Workspace  # noqa: E402
 from bench_critic.seeding import generator  # noqa: E402
 from bench_critic.tracking.atomic import atomic_write  # noqa: E402
 
 
 def _region_outline(ax, table: pd.DataFrame, cell_mm: float = 1.0, min_visits: int = 20) -> None:
-    """Shade the often-visited region (the banana) and outline it, behind the arcs."""
-    x, y = table["x_mm"].to_numpy(float), table["y_mm"].to_numpy(float)
-    xe = np.arange(np.floor(x.min()), np.ceil(x.max()) + cell_mm, cell_mm)
-    ye = np.arange(np.floor(y.min()), np.ceil(y.max()) + cell_mm, cell_mm)
-    counts, _, _ = np.histogram2d(x, y, bins=(xe, ye))
-    occupied = (counts >= min_visits).astype(float).T
-    xc, yc = 0.5 * (xe[1:] + xe[:-1]), 0.5 * (ye[1:] + ye[:-1])
+    """Shade the often-visited region (the banana: the planner's workspace estimate) and outline it, behind
+    the arcs."""
+    ws = Workspace.from_positions(table[["x_mm", "y_mm"]].to_numpy(float), cell_mm, min_visits)
+    occupied = ws.mask.astype(float)  # rows y, columns x
+    xc = ws.x0 + ws.cell_mm * (np.arange(occupied.shape[1]) + 0.5)
+    yc = ws.y0 + ws.cell_mm * (np.arange(occupied.shape[0]) + 0.5)
     ax.contourf(xc, yc, occupied, levels=[0.5, 1.5], colors=["0.88"])
     ax.contour(xc, yc, occupied, levels=[0.5], colors=["0.45"], linewidths=0.8)
     ax.plot([], [], color="0.45", lw=0.8, label=f"visited >= {min_visits}x per {cell_mm:g} mm cell")
