@@ -6,20 +6,18 @@ import json
 from pathlib import Path
 
 from bench_critic.data.store import Collector
-from bench_critic.evaluation.instrument import measure, read_instrument, write_instrument
+from bench_critic.evaluation.instrument import read_instrument
 from bench_critic.executors import Executor
 from bench_critic.scenario import Scenario
 from bench_critic.tracking.rundir import RunDir, read_manifest
 
 
 def run(sc: Scenario, run_dir: RunDir, cache_root: str | Path, executor: Executor, progress=None) -> None:
-    """Collect (or load) the dataset, store its arcs beside the run, and write the report."""
+    """Collect (or load) the dataset, store its arcs beside the run, and write the report (with the
+    instrument measurements `bench-critic run` stores before every kind)."""
     with run_dir.stage("collect"):
         collector = Collector(sc, cache_root, executor, progress)
-        dataset = collector.collect()
-    if read_instrument(run_dir.path) is None:  # `bench-critic run` measures it before every kind
-        with run_dir.stage("instrument"):
-            write_instrument(run_dir.path, measure(sc, dataset, collector.key, cache_root))
+        collector.collect()
     run_dir.record(cache_keys={"data": collector.key}, collection=collector.stats,
                    dataset=str(collector.dataset_paths()[0]))
     report(run_dir.path)

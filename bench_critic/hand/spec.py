@@ -22,7 +22,6 @@ class SystemSpec:
     state_names: tuple[str, ...]
     state_units: tuple[str, ...]
     action_names: tuple[str, ...]
-    action_bounds: tuple[float, float] = (-1.0, 1.0)
 
     def __post_init__(self) -> None:
         if len(self.state_names) != len(self.state_units):
@@ -35,11 +34,6 @@ class SystemSpec:
     @property
     def action_dim(self) -> int:
         return len(self.action_names)
-
-    @property
-    def position_names(self) -> tuple[str, str]:
-        """The two state variables that are the object's planar position (planning works on them)."""
-        return self.state_names[0], self.state_names[1]
 
 
 # Both hands observe the same thing: the object's planar position and the two measured tendon tensions,

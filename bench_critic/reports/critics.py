@@ -152,6 +152,17 @@ def write_critic_map_report(run_dir: str | Path) -> str:
     extent = (x0 * cell, (x0 + shape[1]) * cell, y0 * cell, (y0 + shape[0]) * cell)
     vmax = float(np.nanpercentile(table[["actual_error_mm", "predicted_error_mm"]].to_numpy(), 95))
     fig, axes = plt.subplots(2, 4, figsize=(16, 7.5), constrained_layout=True, sharex=True, sharey=True)
+    # inside vs margin: samples nearer the workspace's centre of mass than the median distance
+    centre = table[["x_mm", "y_mm"]].mean().to_numpy()
+    dist = np.hypot(table["x_mm"] - centre[0], table["y_mm"] - centre[1])
+    inner_all = dist <= np.median(dist)
+
+    def halves(t: pd.DataFrame, name: str) -> tuple:
+        inner = inner_all[t.index]
+        actual, predicted = t["actual_error_mm"], t["predicted_error_mm"]
+        return (name, len(t), actual[inner].mean(), actual[~inner].mean(), predicted[inner].mean(),
+                predicted[~inner].mean())
+
     stats = []
     for col, direction in enumerate(directions):
         t = table[table["direction"] == direction]
@@ -165,13 +176,7 @@ def write_critic_map_report(run_dir: str | Path) -> str:
                          fontsize=9)
             ax.set_xlabel("x (mm)")
             ax.set_ylabel("y (mm)")
-        # inside vs margin: samples nearer the workspace's centre of mass than the median distance
-        centre = table[["x_mm", "y_mm"]].mean().to_numpy()
-        dist = np.hypot(t["x_mm"] - centre[0], t["y_mm"] - centre[1])
-        inner = dist <= np.median(np.hypot(table["x_mm"] - centre[0], table["y_mm"] - centre[1]))
-        actual, predicted = t["actual_error_mm"], t["predicted_error_mm"]
-        stats.append((direction, len(t), actual[inner].mean(), actual[~inner].mean(), predicted[inner].mean(),
-                      predicted[~inner].mean()))
+        stats.append(halves(t, direction))
     fig.colorbar(im, ax=axes, label=f"{cfg['critic']} target / prediction (mm)")
     save_fig(fig, run_dir / "fig5.png")
     lines = report_header(manifest, "Critic map", run_dir)
@@ -181,19 +186,13 @@ def write_critic_map_report(run_dir: str | Path) -> str:
               "| direction | samples | actual, inner half (mm) | actual, outer half (mm) | actual outer / inner | "
               "predicted, inner (mm) | predicted, outer (mm) | predicted outer / inner |",
               "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    # Over all samples: the uneven competence of the model (the paper's Fig. 5 claim) in one number.
+    stats.append(halves(table, "all"))
     for direction, n, ai, ao, pi, po in stats:
         lines.append(f"| {direction} | {n} | {ai:.3f} | {ao:.3f} | {ao / ai:.2f} | {pi:.3f} | {po:.3f} | "
                      f"{po / pi:.2f} |")
-    # Over all samples: the uneven competence of the model (the paper's Fig. 5 claim) in one number.
-    centre = table[["x_mm", "y_mm"]].mean().to_numpy()
-    dist_all = np.hypot(table["x_mm"] - centre[0], table["y_mm"] - centre[1])
-    inner_all = dist_all <= np.median(dist_all)
-    ratio_actual = table["actual_error_mm"][~inner_all].mean() / table["actual_error_mm"][inner_all].mean()
-    ratio_pred = table["predicted_error_mm"][~inner_all].mean() / table["predicted_error_mm"][inner_all].mean()
-    lines.append(f"| all | {len(table)} | {table['actual_error_mm'][inner_all].mean():.3f} | "
-                 f"{table['actual_error_mm'][~inner_all].mean():.3f} | {ratio_actual:.2f} | "
-                 f"{table['predicted_error_mm'][inner_all].mean():.3f} | "
-                 f"{table['predicted_error_mm'][~inner_all].mean():.3f} | {ratio_pred:.2f} |")
+    _, _, ai, ao, pi, po = stats[-1]
+    ratio_actual, ratio_pred = ao / ai, po / pi
     lines += ["", "Inner / outer half: samples nearer / farther from the workspace's centre than the median. "
               "The paper found low error inside the workspace and high on its margins: an outer / inner ratio "
               f"above 1 (here {ratio_actual:.2f} for the model's actual error, {ratio_pred:.2f} for the critic's "

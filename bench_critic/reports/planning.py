@@ -396,17 +396,16 @@ def _convergence(plans: pd.DataFrame, variants: list[str]) -> list[str]:
     solved = plans[plans["status"] == "solved"]
     if not len(solved):
         return []
-    parts = []
+    parts, late = [], []
     for v in variants:
         p = solved[solved["variant"] == v]
-        if len(p):
-            share = (p["last_improvement_iteration"] / p["iterations"]).to_numpy(float)
-            parts.append(f"{v}: median {_num(p['last_improvement_iteration'].median(), 0)} "
-                         f"({_num(100 * np.median(share), 0)} % of the budget, latest {_num(100 * share.max(), 0)} %)")
-    late = []
-    for v in variants:
+        if not len(p):
+            continue
+        share = (p["last_improvement_iteration"] / p["iterations"]).to_numpy(float)
+        parts.append(f"{v}: median {_num(p['last_improvement_iteration'].median(), 0)} "
+                     f"({_num(100 * np.median(share), 0)} % of the budget, latest {_num(100 * share.max(), 0)} %)")
         rel = []
-        for _, r in solved[solved["variant"] == v].iterrows():
+        for _, r in p.iterrows():
             trace = json.loads(r["best_cost_trace"]) if isinstance(r["best_cost_trace"], str) else []
             half = [c for it, _, c in trace if it <= r["iterations"] / 2]
             if half and half[-1] > 0:
