@@ -8,8 +8,10 @@ import sys
 import time
 from pathlib import Path
 
+from bench_critic.executors import EXECUTORS
 from bench_critic.hand.errors import GraspError
 from bench_critic.hand.spec import HANDS
+from bench_critic.registry import PLUGINS_ENV, RegistryError, load_plugins
 from bench_critic.scenario import PROFILES, ProfileNotDefined, ScenarioError, load_scenario
 
 DEFAULT_CACHE = Path(os.environ.get("BENCH_CRITIC_CACHE", ".cache/bench-critic"))
@@ -190,12 +192,18 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     return subprocess.call(cmd)
 
 
-def _cmd_list(args: argparse.Namespace) -> int:
-    from bench_critic.critics.config import CRITIC_NAMES
+def _registries() -> list[tuple[str, object]]:
+    """Every extension point's registry, titled as ``bench-critic list`` shows them."""
+    from bench_critic.critics.registry import CRITICS
     from bench_critic.executors import EXECUTORS
-    from bench_critic.experiments import REGISTRY
-    from bench_critic.planning.config import VARIANTS
+    from bench_critic.experiments import KINDS
+    from bench_critic.planning.interfaces import COSTS, PLANNERS
 
+    return [("hand models", HANDS), ("critics", CRITICS), ("costs", COSTS), ("planners", PLANNERS),
+            ("scenario kinds", KINDS), ("executors", EXECUTORS)]
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
     root = Path(args.scenarios_dir)
     print(f"scenarios in {root}/:")
     for path in sorted(root.glob("*.yaml")):
@@ -211,12 +219,16 @@ def _cmd_list(args: argparse.Namespace) -> int:
             defined.append(profile)
         else:
             print(f"  {path.name:26s} kind {sc.kind:18s} profiles {', '.join(defined):22s} {sc.description}")
-    print(f"profiles:          {', '.join(PROFILES)}")
-    print(f"kinds:             {', '.join(REGISTRY)}")
-    print(f"planning variants: {', '.join(VARIANTS)}")
-    print(f"critics:           {', '.join(CRITIC_NAMES)}")
-    print(f"executors:         {', '.join(EXECUTORS)}")
-    print(f"hands:             {', '.join(f'{n} (v{h.version})' for n, h in HANDS.items())}")
+    print(f"profiles: {', '.join(PROFILES)}")
+    from bench_critic.planning.variants import STANDARD
+
+    print(f"planning variants: {STANDARD} (path length), any critic's name (its moving average), or "
+          f"{{name, cost, critic}}")
+    for title, registry in _registries():
+        print(f"{title}:")
+        for e in registry.entries():
+            settings = f"  [settings: {e.config.__name__}]" if e.config is not None else ""
+            print(f"  {e.name:18s} {e.summary}{settings}")
     return 0
 
 
@@ -279,7 +291,7 @@ def _add_work_options(p: argparse.ArgumentParser, out_help: str) -> None:
     p.add_argument("--hand", choices=sorted(HANDS), default=None,
                    help="the registered hand model to run on (default: the scenario's hand.model)")
     p.add_argument("--workers", type=int, default=None, help="worker processes (default: the scenario's)")
-    p.add_argument("--executor", choices=("local", "ray"), default=None)
+    p.add_argument("--executor", choices=EXECUTORS.names(), default=None)
     p.add_argument("--cache-dir", type=Path, default=DEFAULT_CACHE)
     p.add_argument("--out", default=None, help=out_help)
     p.add_argument("--no-progress", action="store_true")
@@ -288,6 +300,8 @@ def _add_work_options(p: argparse.ArgumentParser, out_help: str) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="bench-critic", description=__doc__)
+    parser.add_argument("--plugin", action="append", default=[], metavar="MODULE",
+                        help=f"import MODULE first: the components it registers take part (also {PLUGINS_ENV})")
     sub = parser.add_subparsers(dest="cmd", required=True)
     p = sub.add_parser("validate", help="check scenario files against the schema")
     p.add_argument("scenarios", nargs="+", metavar="SCENARIO")
@@ -316,7 +330,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run_dir", metavar="RUN_DIR")
     p.add_argument("--print-only", action="store_true", help="print the viewer command without starting it")
     p.set_defaults(func=_cmd_replay)
-    p = sub.add_parser("list", help="shipped scenarios, profiles and registered variants")
+    p = sub.add_parser("list", help="shipped scenarios and every registered component")
     p.add_argument("--scenarios-dir", default="scenarios")
     p.set_defaults(func=_cmd_list)
     p = sub.add_parser("cache", help="the artifact cache: ls, verify, gc")
@@ -328,7 +342,24 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _load_plugins(argv: list[str] | None) -> None:
+    """Import the ``--plugin`` modules (and ``BENCH_CRITIC_PLUGINS``) before the parser lists any choices; the
+    modules are added to the environment, so spawned workers import them too."""
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument("--plugin", action="append", default=[])
+    plugins = pre.parse_known_args(argv)[0].plugin
+    if plugins:
+        known = [m for m in os.environ.get(PLUGINS_ENV, "").split(",") if m]
+        os.environ[PLUGINS_ENV] = ",".join(dict.fromkeys([*known, *plugins]))
+    load_plugins()
+
+
 def main(argv: list[str] | None = None) -> int:
+    try:
+        _load_plugins(argv)
+    except RegistryError as err:
+        print(f"bench-critic: error: {err}", file=sys.stderr)
+        return 2
     args = build_parser().parse_args(argv)
     if getattr(args, "workers", None) is not None and args.workers < 1:
         print(f"bench-critic: error: --workers must be at least 1, got {args.workers}", file=sys.stderr)

@@ -13,6 +13,8 @@ from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from typing import Protocol, TypeVar
 
+from bench_critic.registry import Registry
+
 T = TypeVar("T")
 R = TypeVar("R")
 
@@ -90,17 +92,18 @@ class RayExecutor:
             self._ray.shutdown()
 
 
+EXECUTORS: Registry[Callable[[int], Executor]] = Registry("executor")
+
+
+@EXECUTORS.register("local", summary="this machine: serial for 1 worker, else a spawned process pool")
 def _local(workers: int) -> Executor:
     return SerialExecutor() if workers == 1 else LocalExecutor(workers)
 
 
-EXECUTORS: dict[str, Callable[[int], Executor]] = {"local": _local, "ray": RayExecutor}
+EXECUTORS.register("ray", RayExecutor,
+                   summary="Ray: a local instance of N CPUs (RayExecutor(address=...) joins a cluster)")
 
 
 def make_executor(kind: str, workers: int) -> Executor:
     """The executor registered as ``kind`` with ``workers`` workers."""
-    try:
-        factory = EXECUTORS[kind]
-    except KeyError:
-        raise ValueError(f"unknown executor {kind!r}; expected one of {', '.join(EXECUTORS)}") from None
-    return factory(workers)
+    return EXECUTORS.get(kind)(workers)

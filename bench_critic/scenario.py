@@ -16,12 +16,14 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import Field, ValidationError, model_validator
+from pydantic import Field, ValidationError, field_validator, model_validator
 
-from bench_critic.config_base import Strict, deep_merge
+from bench_critic.config_base import PositiveInt, Strict, deep_merge
 from bench_critic.critics.config import CriticsConfig
 from bench_critic.data.config import DataConfig
-from bench_critic.experiments.config import KINDS, STUDY_SECTIONS, CriticMapConfig, CriticSweepConfig, ModelSweepConfig
+from bench_critic.executors import EXECUTORS
+from bench_critic.experiments import KINDS, study_sections
+from bench_critic.experiments.config import CriticMapConfig, CriticSweepConfig, ModelSweepConfig
 from bench_critic.hand.config import HandConfig
 from bench_critic.hashing import config_hash
 from bench_critic.models.config import ModelsConfig
@@ -58,8 +60,13 @@ _UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
 class ExecutionConfig(Strict):
     """Where the work runs; it never changes results, so it is not part of any cache key."""
 
-    executor: Literal["local", "ray"] = "local"
-    workers: Annotated[int, Field(gt=0)] = 1
+    executor: str = "local"  # a registered executor (bench-critic list)
+    workers: PositiveInt = 1
+
+    @field_validator("executor")
+    @classmethod
+    def _known(cls, v: str) -> str:
+        return EXECUTORS.check(v)
 
 
 class Scenario(Strict):
@@ -67,8 +74,8 @@ class Scenario(Strict):
 
     name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]+$")]
     description: str = ""
-    # What `bench-critic run` does with it: one module per kind in bench_critic/experiments/.
-    kind: KINDS = "collect"
+    # What `bench-critic run` does with it: a registered kind (bench_critic/experiments/, bench-critic list).
+    kind: str = "collect"
     seed: Annotated[int, Field(ge=0)] = 0
     hand: HandConfig = HandConfig()
     data: DataConfig = DataConfig()
@@ -79,11 +86,16 @@ class Scenario(Strict):
     critic_map: CriticMapConfig | None = None
     planning: PlanningConfig | None = None
     execution: ExecutionConfig = ExecutionConfig()
-    profile: Literal["quick", "default", "paper"] = "default"
+    profile: Literal[PROFILES] = "default"
+
+    @field_validator("kind")
+    @classmethod
+    def _known_kind(cls, v: str) -> str:
+        return KINDS.check(v)
 
     @model_validator(mode="after")
     def _study_section_matches_kind(self) -> Scenario:
-        for kind, section in STUDY_SECTIONS.items():
+        for kind, section in study_sections().items():
             present = getattr(self, section) is not None
             if self.kind == kind and not present:
                 raise ValueError(f"kind {kind!r} needs a {section} section")
@@ -176,7 +188,7 @@ def _apply_hand(path: Path, data: dict, hand: str | None) -> dict:
     if "hand" in overrides and "model" in (overrides["hand"] or {}):
         raise ScenarioError(f"{path}: hands.{model}.hand.model: the section is chosen by the model, it cannot set it")
     if isinstance(model, str) and model in HANDS:  # the design's own values under everything the file says
-        data = deep_merge({"hand": HANDS[model].overrides}, data)
+        data = deep_merge({"hand": HANDS.get(model).overrides}, data)
     return deep_merge(data, overrides)
 
 

@@ -16,6 +16,9 @@ critics:
 critic_sweep:
   fractions: [0.1, 0.25, 0.5, 1.0]
   seeds: 2
+  # Swept over the fractions: the data-driven critics (default: every registered critic); the calibration
+  # table at the full fraction covers every registered critic, baselines included.
+  critics: [CRITIC, H-CRITIC, EXACT-GP]
 profiles:
   quick:
     data:

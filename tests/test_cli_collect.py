@@ -12,7 +12,8 @@ from conftest import SCENARIOS
 def bench_critic(*args, cwd):
     exe = Path(sys.executable).with_name("bench-critic")
     cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "bench_critic.cli"]
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    path = [str(Path(__file__).resolve().parents[1]), *filter(None, [os.environ.get("PYTHONPATH")])]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(path)}
     return subprocess.run([*cmd, *args], cwd=cwd, capture_output=True, text=True, env=env, timeout=600)
 
 

@@ -6,7 +6,9 @@ from scipy.stats import spearmanr
 
 from bench_critic.critics.algorithm1 import generate
 from bench_critic.critics.config import CriticsConfig
-from bench_critic.critics.registry import CriticContext, make_critic
+from bench_critic.critics.registry import CRITICS, Critic, CriticContext, make_critic
+from bench_critic.models.config import ModelsConfig
+from bench_critic.models.fitting import transition_model
 from bench_critic.tracking.tables import read_table
 
 from conftest import SCENARIOS
@@ -30,6 +32,33 @@ def context(split_samples, quick_model):
         raise AssertionError("not needed here")
 
     return CriticContext(split_samples[0], CFG, 0, quick_model, no_ensemble, 6)
+
+
+@pytest.fixture(scope="module")
+def full_context(split_samples, quick_model, quick_data, tmp_path_factory):
+    """The context with a real (small) ensemble, for the critics that need one."""
+    ds, key, model_eps, _ = quick_data
+    cfg = ModelsConfig.model_validate({"ensemble": {"members": 2}, "transition": {"train": {"max_epochs": 20}}})
+
+    def ensemble():
+        return transition_model(ds, key, model_eps, cfg, 0, "ensemble", tmp_path_factory.mktemp("ensemble"))
+
+    return CriticContext(split_samples[0], CFG, 0, quick_model, ensemble, 6)
+
+
+@pytest.mark.parametrize("name", CRITICS.names())
+def test_every_registered_critic_keeps_its_contract(name, full_context, split_samples):
+    """Built by its name, it answers a batch of its own query layout with one finite prediction per query, the
+    same twice, and ranks the model's held-out future error better than chance."""
+    critic = make_critic(name, full_context)
+    assert isinstance(critic, Critic)
+    test = split_samples[1]
+    queries = test.queries(critic.with_history)
+    assert queries.shape[1] == (87 if critic.with_history else 7)
+    predicted = critic.predict(queries)
+    assert predicted.shape == (len(queries),) and np.isfinite(predicted).all()
+    np.testing.assert_array_equal(predicted, critic.predict(queries))
+    assert spearmanr(predicted, test.error_future).statistic > 0.1
 
 
 @pytest.fixture(scope="module")

@@ -4,14 +4,10 @@ import numpy as np
 import pytest
 import torch
 
-from bench_critic.critics.gp import (
-    ExactGPCritic,
-    GPHyper,
-    InputScaler,
-    LocalGP,
-    fit_hyperparameters,
-    reference_local_gp_predict,
-)
+from bench_critic.critics.exact_gp import ExactGPCritic
+from bench_critic.critics.gp_model import GPHyper, fit_hyperparameters
+from bench_critic.critics.local_gp import LocalGP, reference_local_gp_predict
+from bench_critic.standardize import Standardizer
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
@@ -23,7 +19,7 @@ def _error(x):
 
 def _data(seed, n, dim, noise=0.05):
     rng = np.random.default_rng(seed)
-    # Columns on different scales, so the InputScaler matters.
+    # Columns on different scales, so the Standardizer matters.
     x = rng.uniform(-2.0, 2.0, size=(n, dim)) * np.linspace(0.5, 20.0, dim) + np.arange(dim)
     x_unit = (x - np.arange(dim)) / np.linspace(0.5, 20.0, dim)
     return x, _error(x_unit) + noise * rng.normal(size=n), x_unit
@@ -46,7 +42,7 @@ def _queries(x, seed, n=20):
                                                      (87, "brute", "hand")])
 def test_local_gp_equals_gpytorch_reference(dim, index, hyper_kind):
     x, e, _ = _data(0, 400, dim)
-    scaler = InputScaler.fit(x)
+    scaler = Standardizer.fit(x)
     if hyper_kind == "fitted":
         hyper = fit_hyperparameters(x, e, n_subsample=150, seed=0, iters=30, scaler=scaler)
     else:
@@ -70,7 +66,7 @@ def test_local_gp_equals_gpytorch_reference(dim, index, hyper_kind):
 @pytest.mark.parametrize("dim", [7, 87])
 def test_kdtree_and_brute_force_agree(dim):
     x, e, _ = _data(1, 600, dim)
-    scaler = InputScaler.fit(x)
+    scaler = Standardizer.fit(x)
     hyper = _hand_hyper(dim, e)
     tree = LocalGP(x, e, 10, hyper, scaler, neighbour_index="kdtree")
     brute = LocalGP(x, e, 10, hyper, scaler, neighbour_index="brute")
@@ -86,7 +82,7 @@ def test_brute_force_stays_exact_where_float32_cannot_tell_points_apart():
     cluster = 3.0 + 1e-6 * rng.normal(size=(200, 87))  # 1e-6 apart, on a scale of ~1: below float32's resolution
     x = np.concatenate([rng.normal(size=(300, 87)), cluster])
     e = rng.uniform(1, 2, size=len(x))
-    scaler = InputScaler.fit(x)
+    scaler = Standardizer.fit(x)
     hyper = _hand_hyper(87, e)
     brute = LocalGP(x, e, 10, hyper, scaler, neighbour_index="brute")
     tree = LocalGP(x, e, 10, hyper, scaler, neighbour_index="kdtree")
@@ -99,7 +95,7 @@ def test_local_gp_recovers_a_smooth_function():
     x, e, _ = _data(2, 3000, 7)
     x_test, _, x_test_unit = _data(3, 300, 7)
     truth = _error(x_test_unit)
-    scaler = InputScaler.fit(x)
+    scaler = Standardizer.fit(x)
     hyper = fit_hyperparameters(x, e, n_subsample=300, seed=0, iters=60, scaler=scaler)
     gp = LocalGP(x, e, 30, hyper, scaler)
     mae = np.abs(gp.predict_mean(x_test) - truth).mean()
@@ -109,7 +105,7 @@ def test_local_gp_recovers_a_smooth_function():
 
 def test_far_from_data_the_prediction_is_pessimistic():
     x, e, _ = _data(4, 500, 7)
-    scaler = InputScaler.fit(x)
+    scaler = Standardizer.fit(x)
     hyper = fit_hyperparameters(x, e, n_subsample=200, seed=0, iters=40, scaler=scaler)
     assert hyper.mean_far == pytest.approx(np.quantile(e, 0.9))
     assert hyper.mean_far > np.median(e)  # pessimistic: a zero-mean GP would predict 0 out there
@@ -126,7 +122,7 @@ def test_far_from_data_the_prediction_is_pessimistic():
 
 def test_batched_equals_one_by_one_and_edge_shapes():
     x, e, _ = _data(5, 300, 7)
-    scaler = InputScaler.fit(x)
+    scaler = Standardizer.fit(x)
     gp = LocalGP(x, e, 8, _hand_hyper(7, e), scaler)
     q = _queries(x, 6, n=12)
     mean, var = gp.predict(q)
@@ -183,7 +179,7 @@ def test_fit_hyperparameters_is_deterministic_and_scale_free():
 
 def test_bad_queries_are_refused():
     x, e, _ = _data(10, 200, 7)
-    scaler = InputScaler.fit(x)
+    scaler = Standardizer.fit(x)
     gp = LocalGP(x, e, 5, _hand_hyper(7, e), scaler)
     critic = ExactGPCritic(x, e, n_max=50, seed=0, iters=5)
     good = x[:3]
@@ -203,7 +199,7 @@ def test_bad_queries_are_refused():
 
 def test_bad_construction_is_refused():
     x, e, _ = _data(11, 50, 7)
-    scaler = InputScaler.fit(x)
+    scaler = Standardizer.fit(x)
     hyper = _hand_hyper(7, e)
     with pytest.raises(ValueError, match="k must be in"):
         LocalGP(x, e, 51, hyper, scaler)
@@ -219,7 +215,7 @@ def test_bad_construction_is_refused():
 
 def test_input_scaler():
     x = np.column_stack([np.arange(10.0), np.full(10, 4.0)])
-    s = InputScaler.fit(x)
+    s = Standardizer.fit(x)
     z = s.apply(x)
     np.testing.assert_allclose(z[:, 0].mean(), 0.0, atol=1e-12)
     np.testing.assert_allclose(z[:, 0].std(), 1.0)

@@ -12,9 +12,10 @@ from bench_critic.models.evaluate import (
     rollout_windows,
 )
 from bench_critic.models.fitting import failure_classifier, transition_model
-from bench_critic.models.nets import Standardizer, fold, mlp
+from bench_critic.models.nets import fold, mlp
 from bench_critic.models.transition import ModelFileError, TransitionModel
 from bench_critic.seeding import generator
+from bench_critic.standardize import Standardizer
 
 
 @pytest.fixture(scope="module")

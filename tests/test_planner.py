@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from bench_critic.planning.config import GoalSpec, PlannerConfig
-from bench_critic.planning.costs import make_cost
+from bench_critic.planning.config import GoalSpec
 from bench_critic.planning.geometry import Circle, Polygon, horseshoe, obstacle_clearance
-from bench_critic.planning.planner import Planner
+from bench_critic.planning.interfaces import make_cost
+from bench_critic.planning.planner import Planner, TreePlannerConfig
 from bench_critic.planning.problem import Problem, ProblemError, Workspace
 
 SPEED = 1.0  # mm per step at |u_i| = 1
@@ -59,14 +59,14 @@ class HalfPlaneCritic:
 
 
 def solve(cost, iterations, seed=0, prob=None, **cfg):
-    planner = Planner(prob or problem(), SingleIntegrator(), cost, PlannerConfig(iterations=iterations, **cfg))
+    planner = Planner(prob or problem(), SingleIntegrator(), cost, TreePlannerConfig(iterations=iterations, **cfg))
     return planner.solve(seed)
 
 
 def test_known_optimum_is_approached_and_never_beaten():
     """Path length converges toward the optimum as the budget grows, and never goes below it."""
     budgets = (300, 1500, 6000)
-    costs = np.array([[solve(make_cost("STANDARD"), n, seed=s).cost for n in budgets] for s in range(3)])
+    costs = np.array([[solve(make_cost("path_length"), n, seed=s).cost for n in budgets] for s in range(3)])
     assert np.isfinite(costs).all(), costs
     # The plan's length is measured between its steps, which may cut the disc's arc by a chord: at most
     # ~0.01 mm here (1.4 mm steps on an 8.5 mm radius).
@@ -80,7 +80,7 @@ def test_known_optimum_is_approached_and_never_beaten():
 
 def test_plans_stay_clear_of_obstacles_and_reach_the_goal():
     prob = problem()
-    plan = solve(make_cost("STANDARD"), 1500, seed=4)
+    plan = solve(make_cost("path_length"), 1500, seed=4)
     assert plan.solved
     xy = plan.states[:, :2]
     assert (obstacle_clearance(prob.obstacles, xy) >= CLEARANCE).all()
@@ -95,7 +95,7 @@ def test_plans_stay_clear_of_obstacles_and_reach_the_goal():
 @pytest.mark.parametrize("bad_sign", [1.0, -1.0])
 def test_critic_cost_routes_through_the_low_error_half(bad_sign):
     """With the critic's error high above (or below) the obstacle, the plan goes round the other side."""
-    plan = solve(make_cost("CRITIC", HalfPlaneCritic(bad_sign)), 2000, seed=1)
+    plan = solve(make_cost("moving_average", HalfPlaneCritic(bad_sign)), 2000, seed=1)
     assert plan.solved
     y = plan.states[:, 1]
     assert (bad_sign * y <= 1e-9).mean() > 0.97, y
@@ -105,26 +105,24 @@ def test_critic_cost_routes_through_the_low_error_half(bad_sign):
 def test_cumulative_moving_average_of_edge_costs():
     """The plan's edge costs and its cost, recomputed from its states alone: each segment's edge cost is the
     critic's answer at the segment's start state (5 above the x axis, 1 below), and eq. 2 unrolled over the
-    path is the running mean of eq. 1's edge costs."""
-    plan = solve(make_cost("CRITIC", HalfPlaneCritic(1.0)), 800, seed=2)
+    path is the arithmetic mean of eq. 1's edge costs (computed here as a plain mean, not by eq. 2's recursion)."""
+    plan = solve(make_cost("moving_average", HalfPlaneCritic(1.0)), 800, seed=2)
     assert plan.solved
     starts = np.r_[0, np.cumsum(plan.segment_durations)[:-1]]
     expected = np.where(plan.states[starts, 1] > 0, 5.0, 1.0)
     np.testing.assert_array_equal(plan.segment_costs, expected)
-    running = 0.0
-    for k, c in enumerate(expected, start=1):  # c_k = c_{k-1} + (e_k - c_{k-1}) / k
-        running += (c - running) / k
-    assert plan.cost == pytest.approx(running)
+    assert plan.cost == pytest.approx(float(np.mean(expected)))
+    # Each control step carries the edge cost of the segment it belongs to.
     per_step = plan.step_edge_costs()
-    assert len(per_step) == len(plan.actions)
-    np.testing.assert_array_equal(per_step[starts], expected)
+    owner = np.searchsorted(np.cumsum(plan.segment_durations), np.arange(len(plan.actions)), side="right")
+    np.testing.assert_array_equal(per_step, expected[owner])
 
 
 def test_same_seed_same_plan_and_batching_changes_nothing():
-    a = solve(make_cost("STANDARD"), 600, seed=7)
-    b = solve(make_cost("STANDARD"), 600, seed=7)
-    c = solve(make_cost("STANDARD"), 600, seed=7, batch=False)
-    d = solve(make_cost("STANDARD"), 600, seed=8)
+    a = solve(make_cost("path_length"), 600, seed=7)
+    b = solve(make_cost("path_length"), 600, seed=7)
+    c = solve(make_cost("path_length"), 600, seed=7, batch=False)
+    d = solve(make_cost("path_length"), 600, seed=8)
     np.testing.assert_array_equal(a.actions, b.actions)
     np.testing.assert_array_equal(a.actions, c.actions)
     assert a.stats.model_calls < c.stats.model_calls  # one call per step for all candidates at once
@@ -133,7 +131,7 @@ def test_same_seed_same_plan_and_batching_changes_nothing():
 
 def test_unreachable_goal_ends_without_a_solution():
     wall = Polygon([(-1.0, -25.0), (1.0, -25.0), (1.0, 25.0), (-1.0, 25.0)])
-    plan = solve(make_cost("STANDARD"), 400, prob=problem(obstacles=[wall]))
+    plan = solve(make_cost("path_length"), 400, prob=problem(obstacles=[wall]))
     assert plan.status == "no_solution" and not plan.solved
     assert np.isnan(plan.cost) and len(plan.actions) == 0
     assert plan.stats.iterations == 400 and plan.stats.nodes > 50 and plan.stats.solutions == 0

@@ -6,19 +6,19 @@ import numpy as np
 import pytest
 
 from bench_critic.cli import main
-from bench_critic.evaluation.rollouts import OUTCOMES, outcome_of, roll_out, tracking_rmse
+from bench_critic.evaluation.rollouts import outcome_of, roll_out, tracking_rmse
 from bench_critic.experiments.planning import build_problems, start_and_loads
 from bench_critic.hand.hand import Failure
 from bench_critic.models.config import ModelsConfig
 from bench_critic.models.fitting import failure_classifier
-from bench_critic.planning.config import PlannerConfig
-from bench_critic.planning.costs import make_cost
 from bench_critic.planning.geometry import Circle
-from bench_critic.planning.planner import Planner
+from bench_critic.planning.interfaces import make_cost
+from bench_critic.planning.planner import Planner, TreePlannerConfig
 from bench_critic.planning.problem import Problem, Workspace
 from bench_critic.scenario import load_scenario
 from bench_critic.tracking.recording import recording_summary
 from bench_critic.tracking.rundir import read_manifest
+from bench_critic.tracking.schemas import OUTCOMES
 from bench_critic.tracking.tables import read_table
 
 from conftest import SCENARIOS
@@ -38,7 +38,7 @@ def test_a_short_plan_on_the_hand_rolls_out_with_success(quick_scenario, quick_d
                                                           tmp_path):
     ds, key, model_eps, _ = quick_data
     clf = failure_classifier(ds, key, model_eps, ModelsConfig(), 0, tmp_path)
-    planner = Planner(hand_problem, quick_model, make_cost("STANDARD"), PlannerConfig(iterations=600), clf)
+    planner = Planner(hand_problem, quick_model, make_cost("path_length"), TreePlannerConfig(iterations=600), clf)
     plan = planner.solve(0)
     assert plan.solved, plan.stats.summary()
     assert hand_problem.valid_positions(plan.states[:, :2]).all()
@@ -82,7 +82,7 @@ def test_the_readme_main_command_makes_a_complete_run(quick_cache, quick_data, t
     assert len(problems) == 1 and len(problems[0].obstacles) == 1
     plans, rollouts = read_table(out / "plans"), read_table(out / "rollouts")
     assert len(plans) == len(cfg.variants) * cfg.seeds and plans["plan_id"].is_unique
-    assert set(plans["variant"]) == set(cfg.variants)
+    assert set(plans["variant"]) == {v.name for v in cfg.variants}
     solved = plans[plans["status"] == "solved"]
     assert len(solved) >= 1
     assert len(rollouts) == cfg.rollouts * len(solved) and rollouts["outcome"].isin(OUTCOMES).all()

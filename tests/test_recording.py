@@ -9,17 +9,18 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from bench_critic.planning.problem import Workspace
 from bench_critic.tracking import recording
-from bench_critic.tracking.recording import (
-    RecordingError,
+from bench_critic.tracking.recording import RecordingError, recording_summary, replay_command, write_recording
+from bench_critic.tracking.recording_layout import (
+    circle_loop,
     critic_entity,
+    occupied_cell_centres,
     plan_entity,
-    recording_summary,
-    replay_command,
     rollout_entity,
     trail_strips,
-    write_recording,
 )
+from bench_critic.tracking.schemas import PATHS, PLANS
 
 OUTCOMES = {("H-CRITIC", 3): ["success", "collision", "drop"], ("MC-DROPOUT", 5): ["missed_goal", "success", "limit"]}
 N_STEPS = 12
@@ -37,31 +38,34 @@ def _problem() -> dict:
     }
 
 
+def _plan(variant: str, seed: int, status: str, cost: float, length: float) -> dict:
+    """A plans row as the planning experiment writes it (the planner's statistics filled in)."""
+    stats = {"planned_steps": N_STEPS - 1, "segments": 3, "hcritic_mean_mm": 0.1, "iterations": 100, "nodes": 50,
+             "time_to_first_s": 0.5, "iteration_to_first": 10, "plan_time_s": 1.0, "nodes_per_s": 50.0,
+             "model_calls": 500, "critic_calls": 400, "solutions": 2, "pruned": 1, "invalid_candidates": 3,
+             "last_improvement_iteration": 40, "best_cost_trace": "[[10, 0.5, 2.0], [40, 0.8, 1.5]]"}
+    return {"plan_id": f"{variant}/g0/s{seed}", "variant": variant, "goal": 0, "plan_seed": seed, "status": status,
+            "cost": cost, "path_length_mm": length, **stats}
+
+
 def _tables() -> tuple[pd.DataFrame, pd.DataFrame]:
-    plans = pd.DataFrame([
-        {"plan_id": "H-CRITIC/g0/s3", "variant": "H-CRITIC", "goal": 0, "plan_seed": 3, "status": "solved",
-         "cost": 1.5, "path_length_mm": 40.0},
-        {"plan_id": "MC-DROPOUT/g0/s5", "variant": "MC-DROPOUT", "goal": 0, "plan_seed": 5, "status": "solved",
-         "cost": 2.0, "path_length_mm": 45.0},
-        {"plan_id": "MC-DROPOUT/g0/s6", "variant": "MC-DROPOUT", "goal": 0, "plan_seed": 6, "status": "no_solution",
-         "cost": math.nan, "path_length_mm": math.nan},
-    ])
+    plans = PLANS.frame([_plan("H-CRITIC", 3, "solved", 1.5, 40.0), _plan("MC-DROPOUT", 5, "solved", 2.0, 45.0),
+                         _plan("MC-DROPOUT", 6, "no_solution", math.nan, math.nan)])
     rows = []
     t = np.arange(N_STEPS)
     for (variant, seed), outcomes in OUTCOMES.items():
-        plan_id = f"{variant}/g0/s{seed}"
+        ids = {"plan_id": f"{variant}/g0/s{seed}", "variant": variant, "goal": 0, "plan_seed": seed}
         x, y = 20.0 * t / (N_STEPS - 1), -55.0 - 30.0 * t / (N_STEPS - 1)
         critic = 0.1 + 0.01 * t
         critic[0] = math.nan  # the critic is not available at every step
         for s in t:
-            rows.append({"plan_id": plan_id, "kind": "plan", "rollout": -1, "step": int(s), "x_mm": x[s],
-                         "y_mm": y[s], "critic": critic[s], "outcome": ""})
+            rows.append({**ids, "kind": "plan", "rollout": -1, "step": int(s), "x_mm": x[s], "y_mm": y[s],
+                         "critic": critic[s], "outcome": ""})
         for k, outcome in enumerate(outcomes):
             for s in t[::-1]:  # out of order on purpose: the writer sorts by step
-                rows.append({"plan_id": plan_id, "kind": "rollout", "rollout": k, "step": int(s),
-                             "x_mm": x[s] + 0.5 * k, "y_mm": y[s] - 0.2 * k * s, "critic": math.nan,
-                             "outcome": outcome})
-    return plans, pd.DataFrame(rows)
+                rows.append({**ids, "kind": "rollout", "rollout": k, "step": int(s), "x_mm": x[s] + 0.5 * k,
+                             "y_mm": y[s] - 0.2 * k * s, "critic": math.nan, "outcome": outcome})
+    return plans, PATHS.frame(rows)
 
 
 @pytest.fixture(scope="module")
@@ -178,3 +182,33 @@ def test_disabled_rerun_is_an_error_not_an_empty_file(tmp_path, monkeypatch):
     with pytest.raises(RuntimeError, match="disabled"):
         write_recording(tmp_path / "recording.rrd", [_problem()], plans, paths)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_tables_are_checked_against_their_schemas(tmp_path):
+    plans, paths = _tables()
+    with pytest.raises(ValueError, match=r"table 'paths'.*column 'outcome' holds 'exploded'"):
+        write_recording(tmp_path / "recording.rrd", [_problem()], plans, paths.assign(outcome="exploded"))
+    with pytest.raises(ValueError, match=r"table 'plans'.*lacks column 'status'"):
+        write_recording(tmp_path / "recording.rrd", [_problem()], plans.drop(columns="status"), paths)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_no_solved_plan_records_the_problem_only(tmp_path):
+    plans, _ = _tables()
+    unsolved = plans.assign(status="no_solution")
+    path = write_recording(tmp_path / "recording.rrd", [_problem()], unsolved, pd.DataFrame([]))  # no columns
+    summary = recording_summary(path)
+    assert summary["plans"] == summary["rollouts"] == 0
+    assert "/world/g0/workspace" in summary["entity_paths"]
+
+
+def test_workspace_cells_are_the_planners_own():
+    problem = _problem()
+    centres, cell = occupied_cell_centres(problem["workspace"])
+    ws = problem["workspace"]
+    planner = Workspace(ws["x0"], ws["y0"], ws["cell_mm"], np.asarray(ws["mask"], dtype=bool))
+    assert cell == 10.0 and np.array_equal(centres, planner.cell_centres())
+    assert centres.shape == (int(np.sum(ws["mask"])), 2) and list(centres[0]) == [0.0, -95.0]  # mask[0][2]
+    loop = circle_loop([1.0, 2.0], 3.0, segments=8)
+    assert len(loop) == 9 and np.array_equal(loop[0], loop[-1])
+    assert np.allclose(np.hypot(loop[:, 0] - 1.0, loop[:, 1] - 2.0), 3.0)

@@ -18,13 +18,10 @@ from bench_critic.reports.intervals import (
     paired_difference,
     wilson_ci,
 )
-from bench_critic.reports.planning import (
-    paired_comparison,
-    plan_summary,
-    plans_figure,
-    read_problems,
-    write_planning_report,
-)
+from bench_critic.reports.planning import read_problems, write_planning_report
+from bench_critic.reports.planning_figures import plans_figure
+from bench_critic.reports.planning_stats import paired_comparison, plan_summary
+from bench_critic.tracking import schemas
 from bench_critic.tracking.atomic import atomic_write_json
 from bench_critic.tracking.tables import read_table, write_table
 
@@ -57,29 +54,30 @@ def _problem(goal: int) -> dict:
 def _tables(plan_specs: dict):
     plans, rollouts, paths = [], [], []
     for (variant, goal, seed), (length, outcomes) in plan_specs.items():
-        plan_id = f"{variant}/g{goal}/s{seed}"
+        ids = {"plan_id": f"{variant}/g{goal}/s{seed}", "variant": variant, "goal": goal, "plan_seed": seed}
         solved = length is not None
-        plans.append({"plan_id": plan_id, "variant": variant, "goal": goal, "plan_seed": seed,
-                      "status": "solved" if solved else "no_solution", "cost": length or 1e9,
+        plans.append({**ids, "status": "solved" if solved else "no_solution", "cost": length or 1e9,
                       "path_length_mm": length if solved else float("nan"), "planned_steps": 40 if solved else 0,
+                      "segments": 4 if solved else 0, "hcritic_mean_mm": 0.5 if solved else float("nan"),
                       "iterations": 500, "nodes": 300, "time_to_first_s": 1.0 + seed if solved else float("nan"),
-                      "plan_time_s": 10.0})
+                      "iteration_to_first": 20 if solved else -1, "plan_time_s": 10.0, "nodes_per_s": 30.0,
+                      "model_calls": 1000, "critic_calls": 800, "solutions": int(solved), "pruned": 0,
+                      "invalid_candidates": 5, "last_improvement_iteration": 200 if solved else -1,
+                      "best_cost_trace": json.dumps([[20, 1.0, 2 * length], [200, 4.0, length]] if solved else [])})
         if not solved:
             continue
         gx = -10.0 + 20 * goal
         steps = np.linspace(0, 1, 6)
         for s, t in enumerate(steps):
-            paths.append({"plan_id": plan_id, "kind": "plan", "rollout": -1, "step": s, "x_mm": gx * t,
-                          "y_mm": -60.0 - 20 * t, "critic": 0.5, "outcome": ""})
+            paths.append({**ids, "kind": "plan", "rollout": -1, "step": s, "x_mm": gx * t, "y_mm": -60.0 - 20 * t,
+                          "critic": 0.5, "outcome": ""})
         for k, (outcome, rmse) in enumerate(outcomes):
-            rollouts.append({"plan_id": plan_id, "variant": variant, "goal": goal, "plan_seed": seed, "rollout": k,
-                             "success": outcome == SUCCESS, "outcome": outcome, "rmse_mm": rmse,
+            rollouts.append({**ids, "rollout": k, "success": outcome == SUCCESS, "outcome": outcome, "rmse_mm": rmse,
                              "final_distance_mm": 1.0 if outcome == SUCCESS else 9.0, "steps_executed": 40})
             for s, t in enumerate(steps):
-                paths.append({"plan_id": plan_id, "kind": "rollout", "rollout": k, "step": s,
-                              "x_mm": gx * t + 0.2 * k * t, "y_mm": -60.0 - 20 * t, "critic": float("nan"),
-                              "outcome": outcome})
-    return pd.DataFrame(plans), pd.DataFrame(rollouts), pd.DataFrame(paths)
+                paths.append({**ids, "kind": "rollout", "rollout": k, "step": s, "x_mm": gx * t + 0.2 * k * t,
+                              "y_mm": -60.0 - 20 * t, "critic": float("nan"), "outcome": outcome})
+    return schemas.PLANS.frame(plans), schemas.ROLLOUTS.frame(rollouts), schemas.PATHS.frame(paths)
 
 
 def _run_dir(path, plan_specs: dict = PLANS):
@@ -364,3 +362,44 @@ def test_intra_cluster_correlation_of_identical_and_of_independent_clusters():
     values = rng.integers(0, 2, 2000)
     indep = intra_cluster_correlation(values, np.repeat(np.arange(200), 10))
     assert indep["icc"] < 0.05 and indep["effective_n"] > 1500
+
+
+# --- stored tables ------------------------------------------------------------------------------------------
+
+
+def test_no_solved_plan_and_tables_stored_without_columns(tmp_path):
+    run = _run_dir(tmp_path / "run", {key: (None, []) for key in PLANS})
+    for schema in (schemas.ROLLOUTS, schemas.PATHS):  # what older runs stored when no plan was solved
+        write_table(pd.DataFrame([]), run / schema.name)
+        assert read_table(run / schema.name).columns.empty
+        assert tuple(read_table(run / schema.name, schema).columns) == schema.names
+    md = write_planning_report(run)
+    assert "8 of 8 plans found no solution (STANDARD: 4, H-CRITIC: 4)" in md
+    assert "0 plans were rolled out open loop on the simulated hand (0 rollouts)" in md
+
+
+def test_a_stored_table_that_does_not_fit_is_named(tmp_path):
+    run = _run_dir(tmp_path / "run")
+    rollouts = read_table(run / "rollouts")
+    write_table(rollouts.assign(outcome=rollouts["outcome"].replace("drop", "exploded")), run / "rollouts")
+    with pytest.raises(ValueError, match=r"rollouts\.parquet \(table 'rollouts'\): column 'outcome' holds "
+                                         r"'exploded', expected one of \('success', 'collision'"):
+        write_planning_report(run)
+    write_table(rollouts.drop(columns="success"), run / "rollouts")
+    with pytest.raises(ValueError, match=r"rollouts\.parquet \(table 'rollouts'\): lacks column 'success' \(bool\)"):
+        write_planning_report(run)
+    write_table(read_table(run / "paths").assign(step=0.5), run / "paths")
+    write_table(rollouts, run / "rollouts")
+    with pytest.raises(ValueError, match=r"paths\.parquet \(table 'paths'\): column 'step' has dtype float64, "
+                                         "expected int64"):
+        write_planning_report(run)
+
+
+def test_failure_columns_follow_the_rollout_outcomes():
+    from bench_critic.tracking.schemas import OUTCOMES
+
+    plans, rollouts, _ = _tables(PLANS)
+    summary = plan_summary(plans, rollouts)
+    assert schemas.FAILURES == tuple(o for o in OUTCOMES if o != "success")
+    counts = [c for c in summary.columns if c.startswith("n_") and c[2:] in OUTCOMES and c != "n_success"]
+    assert counts == [f"n_{o}" for o in schemas.FAILURES]

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from pydantic import Field, model_validator
+from pydantic import Field, SerializeAsAny, field_validator, model_validator
 
 from bench_critic.config_base import PositiveInt, Strict
+from bench_critic.critics.registry import CRITICS, CriticOptions
 
-# The critic variants, as scenarios and tables spell them (critics/registry.py builds each one).
-CRITIC_NAMES = ("CRITIC", "H-CRITIC", "EXACT-GP", "ENSEMBLE", "MC-DROPOUT")
+# The critics themselves are registered in bench_critic/critics/registry.py (CRITICS).
 
 
 class CriticsConfig(Strict):
@@ -29,6 +29,16 @@ class CriticsConfig(Strict):
     # one marginal-likelihood step costs 0.14 s at 500 points, 0.32 s at 1,000, 2.3 s at 2,000 and 16.5 s at
     # 4,000 -- a 100-step fit takes 32 s at 1,000 but 4 minutes at 2,000, in every cell of a sweep.
     exact_gp_points: Annotated[int, Field(ge=50)] = 1000
+    # Settings of individual registered critics, by name, each validated by the model its critic registered.
+    options: dict[str, SerializeAsAny[CriticOptions]] = {}
+
+    @field_validator("options", mode="before")
+    @classmethod
+    def _options(cls, v: object) -> object:
+        if not isinstance(v, dict):
+            return v
+        return {name: CRITICS.validate_config({**(o or {}), "name": name} if isinstance(o, dict) or o is None
+                                              else o) for name, o in v.items()}
 
     @model_validator(mode="after")
     def _ordered(self) -> CriticsConfig:

@@ -1,21 +1,50 @@
-"""The critic registry: variant names as scenarios and tables spell them, each with its builder.
+"""The critic registry and the contract every critic meets.
 
-Every critic answers ``predict(queries) -> errors`` for a batch of queries; ``with_history`` says
-whether its queries carry the n_h past actions (87-D for n_h = 40) or not (7-D).
+A critic predicts the transition model's rollout error for a batch of queries. Query layout
+(critics/algorithm1.py ``make_queries``): ``(x (4), u (2), n)`` -- 7 columns -- for a critic without history;
+``with_history`` critics get the n_h past actions appended, oldest first (87 columns for n_h = 40).
+
+A critic registers itself in its own module with a builder and, if it takes settings, their model::
+
+    class ToyOptions(CriticOptions):
+        scale: float = 1.0
+
+    @CRITICS.register("TOY", config=ToyOptions)
+    def build_toy(ctx: CriticContext, options: ToyOptions) -> Critic: ...
+
+Its name then names a critic study column, a planning variant (the paper's moving-average cost on it) and
+a ``critics.options.TOY`` section of a scenario, validated by ``ToyOptions``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
-from bench_critic.critics.algorithm1 import CriticSamples
-from bench_critic.critics.baselines import EnsembleSpread, MCDropoutSpread
-from bench_critic.critics.config import CRITIC_NAMES, CriticsConfig
-from bench_critic.critics.gp import ExactGPCritic, InputScaler, LocalGP, fit_hyperparameters
-from bench_critic.models.transition import TransitionModel
+from bench_critic.config_base import Strict
+from bench_critic.registry import Registry
+
+if TYPE_CHECKING:  # the config validates options by this registry: no import back at run time
+    from bench_critic.critics.algorithm1 import CriticSamples
+    from bench_critic.critics.config import CriticsConfig
+
+
+@runtime_checkable
+class Critic(Protocol):
+    """Predicts the model's rollout error (mm) for each query row."""
+
+    with_history: bool  # whether its queries carry the n_h past actions
+
+    def predict(self, queries: np.ndarray) -> np.ndarray: ...
+
+
+class CriticOptions(Strict):
+    """Settings of one registered critic (``critics.options.<NAME>`` in a scenario)."""
+
+    name: str
 
 
 @dataclass
@@ -25,54 +54,28 @@ class CriticContext:
     samples: CriticSamples
     config: CriticsConfig
     seed: int
-    model: TransitionModel
-    ensemble: Callable[[], TransitionModel]
+    model: object  # the TransitionModel the critic judges
+    ensemble: Callable[[], object]  # builds (or loads) the bootstrap ensemble, only if a critic asks
     mc_passes: int
 
 
-class GPCritic:
-    """A GP critic (local or exact) on CRITIC or H-CRITIC queries."""
-
-    def __init__(self, gp, with_history: bool):
-        self.gp = gp
-        self.with_history = with_history
-
-    def predict(self, queries) -> np.ndarray:
-        return self.gp.predict(queries)[0]
-
-    def predict_with_variance(self, queries) -> tuple[np.ndarray, np.ndarray]:
-        return self.gp.predict(queries)
+class CriticBuilder(Protocol):
+    def __call__(self, ctx: CriticContext, options: CriticOptions | None) -> Critic: ...
 
 
-def _local(ctx: CriticContext, with_history: bool) -> GPCritic:
-    x = ctx.samples.queries(with_history)
-    e = ctx.samples.targets(with_history)
-    scaler = InputScaler.fit(x)
-    hyper = fit_hyperparameters(x, e, ctx.config.hyper_subsample, ctx.seed, scaler=scaler)
-    return GPCritic(LocalGP(x, e, ctx.config.k, hyper, scaler), with_history)
+CRITICS: Registry[CriticBuilder] = Registry(
+    "critic", builtins=("bench_critic.critics.local_gp", "bench_critic.critics.exact_gp",
+                        "bench_critic.critics.baselines"))
 
 
-def _exact(ctx: CriticContext) -> GPCritic:
-    x, e = ctx.samples.queries(True), ctx.samples.targets(True)
-    return GPCritic(ExactGPCritic(x, e, ctx.config.exact_gp_points, ctx.seed), True)
-
-
-CRITICS: dict[str, Callable[[CriticContext], object]] = {
-    "CRITIC": lambda ctx: _local(ctx, with_history=False),
-    "H-CRITIC": lambda ctx: _local(ctx, with_history=True),
-    "EXACT-GP": _exact,
-    "ENSEMBLE": lambda ctx: EnsembleSpread(ctx.ensemble()),
-    "MC-DROPOUT": lambda ctx: MCDropoutSpread(ctx.model, ctx.mc_passes, ctx.seed),
-}
-
-
-assert tuple(CRITICS) == CRITIC_NAMES, "the registry and the schema's list of critics must agree"
-
-
-def make_critic(name: str, ctx: CriticContext):
-    """The critic registered as ``name``, built from ``ctx``."""
-    try:
-        builder = CRITICS[name]
-    except KeyError:
-        raise ValueError(f"unknown critic {name!r}; expected one of {', '.join(CRITICS)}") from None
-    return builder(ctx)
+def make_critic(name: str, ctx: CriticContext) -> Critic:
+    """The critic registered as ``name``, built from ``ctx`` with its ``critics.options`` (or its defaults)."""
+    entry = CRITICS.entry(name)
+    options = ctx.config.options.get(name)
+    if options is None and entry.config is not None:
+        options = entry.config(name=name)
+    critic = entry.obj(ctx, options)
+    if not isinstance(critic, Critic):
+        raise TypeError(f"critic {name!r} ({entry.module}): its builder returned {type(critic).__name__}, which has "
+                        f"no predict(queries) and with_history")
+    return critic

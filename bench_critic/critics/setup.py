@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from bench_critic.critics.algorithm1 import CriticSamples, generate
+from bench_critic.critics.registry import CriticContext
 from bench_critic.data.store import Collector, Dataset, data_key, split_episodes, take_fraction
 from bench_critic.hashing import config_hash
 from bench_critic.models.fitting import train_val_split, transition_model
@@ -91,3 +92,16 @@ def prepare(sc: Scenario, cache_root: str | Path, executor=None, progress=None) 
     test = critic_samples(model, dataset, test_eps, n_test, sc, "test", cache_root)
     return CriticSetup(dataset, model, model_eps, train_eps, test_eps, train, test,
                        {"data": key, "model": model.info.get("key")})
+
+
+def critic_context(setup: CriticSetup, sc: Scenario, cache_root: str | Path, samples: CriticSamples | None = None,
+                   seed: int | None = None) -> CriticContext:
+    """What a critic is built from: ``samples`` (default: the training samples), the scenario's critic settings,
+    ``seed`` (default: the scenario's), the model, and the ensemble (trained or loaded only if a critic asks)."""
+
+    def ensemble():
+        return transition_model(setup.dataset, data_key(sc), setup.model_episodes, sc.models, sc.seed, "ensemble",
+                                cache_root)
+
+    return CriticContext(setup.train if samples is None else samples, sc.critics, sc.seed if seed is None else seed,
+                         setup.model, ensemble, sc.models.mc_dropout.passes)

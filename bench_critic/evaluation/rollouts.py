@@ -22,8 +22,6 @@ from bench_critic.planning.geometry import obstacle_clearance
 from bench_critic.planning.problem import Problem
 from bench_critic.seeding import stream
 
-OUTCOMES = ("success", "collision", "drop", "overload", "limit", "missed_goal")
-
 
 @dataclass(frozen=True)
 class Rollout:

@@ -2,20 +2,22 @@
 
 Algorithm 1's samples (critic training and test episodes together) record, for each segment, how
 often the action changed in the past n_h steps (and into u_j) and in the next n steps; the table
-holds one row per sample, the report the mean error per count with 95 % intervals.
+holds one row per sample (:data:`bench_critic.tracking.schemas.ACTION_CHANGES`), the report
+(:func:`bench_critic.reports.critics.changes_summary`) the mean error per count with 95 % intervals.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 from bench_critic.critics.setup import prepare
 from bench_critic.executors import Executor
+from bench_critic.experiments import KINDS, Kind
 from bench_critic.scenario import Scenario
 from bench_critic.tracking.rundir import RunDir
+from bench_critic.tracking.schemas import ACTION_CHANGES
 from bench_critic.tracking.tables import write_table
 
 
@@ -32,23 +34,19 @@ def run(sc: Scenario, run_dir: RunDir, cache_root: str | Path, executor: Executo
                                    "error_future_mm": s.error_future, "error_history_mm": s.error_history}))
     table = pd.concat(parts, ignore_index=True)
     table["error_total_mm"] = table["error_future_mm"] + table["error_history_mm"]
+    table = ACTION_CHANGES.check(table, "action_changes samples")
     write_table(table, run_dir.path / "samples", csv=False)
     with run_dir.stage("report"):
         write_action_changes_report(run_dir.path)
     return table
 
 
-def changes_summary(table: pd.DataFrame) -> pd.DataFrame:
-    """Mean error and 95 % interval per number of action changes, for the future and history segments."""
-    from bench_critic.reports.intervals import mean_ci
+def report(run_dir: str | Path) -> str:
+    """Rebuild the report from the run's tables."""
+    from bench_critic.reports.critics import write_action_changes_report
 
-    rows = []
-    for segment, count_col, err_col in (("future", "changes_future", "error_future_mm"),
-                                        ("history", "changes_history", "error_history_mm"),
-                                        ("both", "changes_total", "error_total_mm")):
-        t = table.assign(changes_total=table["changes_future"] + table["changes_history"])
-        for changes, g in t.groupby(count_col):
-            mean, lo, hi, n = mean_ci(g[err_col])
-            rows.append({"segment": segment, "changes": int(changes), "n": n, "mean_error_mm": mean,
-                         "ci_low": lo, "ci_high": hi, "mean_steps": float(np.mean(g["steps"]))})
-    return pd.DataFrame(rows)
+    return write_action_changes_report(run_dir)
+
+
+KINDS.register("action_changes", Kind(run, report),
+               summary="model error vs the number of past and future action changes (paper Fig. 2b)")

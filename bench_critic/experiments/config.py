@@ -2,17 +2,12 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated
 
 from pydantic import Field, field_validator
 
-from bench_critic.config_base import Strict
-
-# Every kind `bench-critic run` knows; each has one module in this package (see REGISTRY there).
-KINDS = Literal["collect", "model_data_sweep", "critic_data_sweep", "action_changes", "critic_map", "planning"]
-# The scenario section each study kind reads (and only it may have).
-STUDY_SECTIONS = {"model_data_sweep": "model_sweep", "critic_data_sweep": "critic_sweep", "critic_map": "critic_map",
-                  "planning": "planning"}
+from bench_critic.config_base import PositiveFloat, Strict
+from bench_critic.critics.registry import CRITICS
 
 
 class ModelSweepConfig(Strict):
@@ -36,9 +31,10 @@ class CriticSweepConfig(Strict):
 
     fractions: list[Annotated[float, Field(gt=0, le=1)]] = [0.05, 0.1, 0.2, 0.4, 0.6, 0.8, 1.0]
     seeds: Annotated[int, Field(ge=1)] = 3
-    critics: list[str] = ["CRITIC", "H-CRITIC", "EXACT-GP"]
+    # Registered critics (bench-critic list); both default to every one.
+    critics: list[str] = Field(default_factory=lambda: list(CRITICS.names()))
     # The calibration table covers these (at the full fraction, first seed).
-    calibration: list[str] = ["CRITIC", "H-CRITIC", "EXACT-GP", "ENSEMBLE", "MC-DROPOUT"]
+    calibration: list[str] = Field(default_factory=lambda: list(CRITICS.names()))
     # Neighbour counts K tried for the local-GP critics in that cell (the authors tried 100, 5, 2, 3).
     k_values: list[Annotated[int, Field(ge=2)]] = [3, 5, 10, 20, 50, 100]
 
@@ -50,22 +46,17 @@ class CriticSweepConfig(Strict):
     @field_validator("critics", "calibration")
     @classmethod
     def _known(cls, v: list[str]) -> list[str]:
-        from bench_critic.critics.config import CRITIC_NAMES
-
-        unknown = [c for c in v if c not in CRITIC_NAMES]
-        if unknown:
-            raise ValueError(f"unknown critic {unknown[0]!r}; expected one of {', '.join(CRITIC_NAMES)}")
-        return v
+        return [CRITICS.check(c) for c in v]
 
 
 class CriticMapConfig(Strict):
     """Heatmaps of a critic's predicted error over the x-y workspace (paper Fig. 5)."""
 
-    critic: str = "H-CRITIC"
-    cell_mm: Annotated[float, Field(gt=0)] = 2.0
+    critic: str  # a registered critic
+    cell_mm: PositiveFloat = 2.0
     min_visits: Annotated[int, Field(ge=1)] = 3
 
     @field_validator("critic")
     @classmethod
     def _known(cls, v: str) -> str:
-        return CriticSweepConfig._known([v])[0]
+        return CRITICS.check(v)

@@ -15,13 +15,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bench_critic.critics.registry import CriticContext, make_critic
-from bench_critic.critics.setup import prepare
-from bench_critic.data.store import data_key
+from bench_critic.critics.registry import make_critic
+from bench_critic.critics.setup import critic_context, prepare
 from bench_critic.executors import Executor
-from bench_critic.models.fitting import transition_model
+from bench_critic.experiments import KINDS, Kind
 from bench_critic.scenario import Scenario
 from bench_critic.tracking.rundir import RunDir
+from bench_critic.tracking.schemas import CRITIC_MAP
 from bench_critic.tracking.tables import write_table
 
 DIRECTIONS = {"up": (1.0, 1.0), "down": (-1.0, -1.0), "left": (-1.0, 1.0), "right": (1.0, -1.0)}
@@ -42,20 +42,27 @@ def run(sc: Scenario, run_dir: RunDir, cache_root: str | Path, executor: Executo
         setup = prepare(sc, cache_root, executor, progress)
     run_dir.record(cache_keys=setup.keys)
 
-    def ensemble():
-        return transition_model(setup.dataset, data_key(sc), setup.model_episodes, sc.models, sc.seed, "ensemble",
-                                cache_root)
-
     with run_dir.stage("fit"):
-        critic = make_critic(cfg.critic, CriticContext(setup.train, sc.critics, sc.seed, setup.model, ensemble,
-                                                       sc.models.mc_dropout.passes))
+        critic = make_critic(cfg.critic, critic_context(setup, sc, cache_root))
     test = setup.test
     with run_dir.stage("predict"):
         predicted = critic.predict(test.queries(critic.with_history))
     table = pd.DataFrame({"direction": direction_of(test.action), "x_mm": test.state[:, 0], "y_mm": test.state[:, 1],
                           "steps": test.steps, "actual_error_mm": test.targets(critic.with_history),
                           "predicted_error_mm": predicted})
-    write_table(table, run_dir.path / "critic_map", csv=False)
+    table = CRITIC_MAP.check(table, "critic_map")
+    write_table(table, run_dir.path / CRITIC_MAP.name, csv=False)
     with run_dir.stage("report"):
         write_critic_map_report(run_dir.path)
     return table
+
+
+def report(run_dir: str | Path) -> str:
+    """Rebuild the report from the run's tables."""
+    from bench_critic.reports.critics import write_critic_map_report
+
+    return write_critic_map_report(run_dir)
+
+
+KINDS.register("critic_map", Kind(run, report, section="critic_map"),
+               summary="a critic's error over the workspace by action direction (paper Fig. 5)")

@@ -16,17 +16,17 @@ import numpy as np
 import pandas as pd
 from scipy.stats import spearmanr
 
-from bench_critic.critics.gp import LocalGP
-from bench_critic.critics.registry import CriticContext, GPCritic, make_critic
-from bench_critic.critics.setup import prepare
-from bench_critic.data.store import data_key, take_fraction
+from bench_critic.critics.gp_model import GPCritic
+from bench_critic.critics.local_gp import LocalGP
+from bench_critic.critics.registry import make_critic
+from bench_critic.critics.setup import critic_context, prepare
+from bench_critic.data.store import take_fraction
 from bench_critic.executors import Executor
-from bench_critic.models.fitting import transition_model
+from bench_critic.experiments import KINDS, Kind
 from bench_critic.scenario import Scenario
 from bench_critic.tracking.rundir import RunDir
+from bench_critic.tracking.schemas import CRITIC_SWEEP
 from bench_critic.tracking.tables import write_table
-
-COLUMNS = ["critic", "fraction", "seed", "train_samples", "metric", "value"]
 
 
 @dataclass(frozen=True)
@@ -60,13 +60,7 @@ def run_cell(cell: Cell) -> list[tuple]:
     episodes = take_fraction(setup.train_episodes, cell.fraction, sc.seed, f"critic_sweep:{cell.seed}")
     keep = np.isin(setup.train.episode, episodes)
     train = setup.train.subset(np.flatnonzero(keep))
-
-    def ensemble():
-        return transition_model(setup.dataset, data_key(sc), setup.model_episodes, sc.models, sc.seed, "ensemble",
-                                cell.cache_root)
-
-    ctx = CriticContext(train, sc.critics, sc.seed + 1000 * cell.seed, setup.model, ensemble,
-                        sc.models.mc_dropout.passes)
+    ctx = critic_context(setup, sc, cell.cache_root, train, sc.seed + 1000 * cell.seed)
     rows = []
     for name in cell.critics:
         critic = make_critic(name, ctx)
@@ -108,8 +102,19 @@ def run(sc: Scenario, run_dir: RunDir, cache_root: str | Path, executor: Executo
         keys = [f"{c.fraction}/{c.seed}" for c in cells]
         for cell_rows in run_dir.map_cells("fit_and_score", run_cell, cells, keys, executor, progress):
             rows += [tuple(r) for r in cell_rows]
-    table = pd.DataFrame(rows, columns=COLUMNS)
-    write_table(table, run_dir.path / "critic_sweep")
+    table = CRITIC_SWEEP.frame(rows)
+    write_table(table, run_dir.path / CRITIC_SWEEP.name)
     with run_dir.stage("report"):
         write_critic_sweep_report(run_dir.path)
     return table
+
+
+def report(run_dir: str | Path) -> str:
+    """Rebuild the report from the run's tables."""
+    from bench_critic.reports.critics import write_critic_sweep_report
+
+    return write_critic_sweep_report(run_dir)
+
+
+KINDS.register("critic_data_sweep", Kind(run, report, section="critic_sweep"),
+               summary="critic error vs critic-data fraction, calibration (paper Fig. 3)")

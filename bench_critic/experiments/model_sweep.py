@@ -16,6 +16,7 @@ import pandas as pd
 
 from bench_critic.data.store import Collector, Dataset, data_key, split_episodes, take_fraction
 from bench_critic.executors import Executor
+from bench_critic.experiments import KINDS, Kind
 from bench_critic.models.classifier import roc_auc
 from bench_critic.models.evaluate import (
     baseline_predictions,
@@ -28,10 +29,10 @@ from bench_critic.models.fitting import failure_classifier, transition_model
 from bench_critic.scenario import Scenario
 from bench_critic.seeding import generator
 from bench_critic.tracking.rundir import RunDir
+from bench_critic.tracking.schemas import MODEL_SWEEP
 
 STATE_METRICS = ("one_step_rmse_x_mm", "one_step_rmse_y_mm", "one_step_rmse_load_left_n",
                  "one_step_rmse_load_right_n")
-COLUMNS = ["predictor", "fraction", "seed", "episodes", "transitions", "metric", "value"]
 
 
 @dataclass(frozen=True)
@@ -64,7 +65,7 @@ def _metrics(predict_next, rollout, held_out: Dataset, windows, horizons) -> lis
 
 
 def run_cell(cell: Cell) -> list[tuple]:
-    """Train one model and evaluate it; returns tidy rows (see ``COLUMNS``)."""
+    """Train one model and evaluate it; returns tidy rows (the columns of ``schemas.MODEL_SWEEP``)."""
     import torch
 
     torch.set_num_threads(1)  # cells run side by side, one core each
@@ -133,10 +134,21 @@ def run(sc: Scenario, run_dir: RunDir, cache_root: str | Path, executor: Executo
             rows += [tuple(r) for r in cell_rows]
     with run_dir.stage("classifier"):
         rows += classifier_rows(sc, str(cache_root))
-    table = pd.DataFrame(rows, columns=COLUMNS)
+    table = MODEL_SWEEP.frame(rows)
     from bench_critic.tracking.tables import write_table
 
     write_table(table, run_dir.path / "sweep")
     with run_dir.stage("report"):
         write_model_sweep_report(run_dir.path)
     return table
+
+
+def report(run_dir: str | Path) -> str:
+    """Rebuild the report from the run's tables."""
+    from bench_critic.reports.model_sweep import write_model_sweep_report
+
+    return write_model_sweep_report(run_dir)
+
+
+KINDS.register("model_data_sweep", Kind(run, report, section="model_sweep"),
+               summary="model error vs training-data fraction (paper Fig. 2a)")

@@ -10,8 +10,9 @@ episodes, the workspace the positions they visited, the load range for sampling 
 percentiles. The failure classifier is trained on all of H_model (also where the transition model gets
 only a fraction of it, as in the Table I scenario).
 
-Every plan is also scored by the H-CRITIC along its segments (``critic`` in the paths table,
-``hcritic_mean_mm`` in the plans table) when H-CRITIC is among the variants: one yardstick for all.
+Every plan is also scored by the yardstick critic (``planning.config.YARDSTICK``) along its segments (``critic``
+in the paths table, ``hcritic_mean_mm`` in the plans table) when a variant uses that critic: one yardstick for
+all.
 """
 
 from __future__ import annotations
@@ -21,26 +22,26 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
-from bench_critic.critics.registry import CriticContext, make_critic
-from bench_critic.critics.setup import CriticSetup, prepare
+from bench_critic.critics.registry import make_critic
+from bench_critic.critics.setup import CriticSetup, critic_context, prepare
 from bench_critic.data.episodes import STATE_NAMES
 from bench_critic.data.store import Dataset, data_key, split_episodes
 from bench_critic.evaluation.rollouts import roll_out
 from bench_critic.executors import Executor
-from bench_critic.models.fitting import failure_classifier, transition_model
-from bench_critic.planning.config import GoalSpec, PlanningConfig
-from bench_critic.planning.costs import CriticCost, make_cost
-from bench_critic.planning.planner import Plan, Planner
+from bench_critic.experiments import KINDS, Kind
+from bench_critic.models.fitting import failure_classifier
+from bench_critic.planning.config import YARDSTICK, GoalSpec, PlanningConfig
+from bench_critic.planning.costs import CriticEdges
+from bench_critic.planning.interfaces import make_cost, make_planner
+from bench_critic.planning.planner import Plan
 from bench_critic.planning.problem import Problem, ProblemError, Workspace
 from bench_critic.scenario import Scenario
 from bench_critic.seeding import generator, stream
 from bench_critic.tracking.atomic import atomic_write_text
 from bench_critic.tracking.rundir import RunDir
+from bench_critic.tracking.schemas import PATHS, PLANS, ROLLOUTS
 from bench_critic.tracking.tables import write_table
-
-YARDSTICK = "H-CRITIC"
 
 
 # ---------------------------------------------------------------------- problems
@@ -109,42 +110,37 @@ def build_problems(sc: Scenario, dataset: Dataset) -> list[Problem]:
 
 # ---------------------------------------------------------------------- models, per process
 @dataclass
-class _Setup:
+class PlanningSetup:
     critics: CriticSetup
     classifier: object
     problems: list[Problem]
     built: dict
 
 
-_MEMO: dict[tuple[str, str], _Setup] = {}
+_MEMO: dict[tuple[str, str], PlanningSetup] = {}
 
 
-def _setup(sc: Scenario, cache_root: str | Path, executor=None, progress=None) -> _Setup:
+def planning_setup(sc: Scenario, cache_root: str | Path, executor=None, progress=None) -> PlanningSetup:
+    """The data, models, critics' samples, classifier and problems of a planning scenario, once per process."""
     key = (sc.digest(), str(cache_root))
     if key not in _MEMO:
         cs = prepare(sc, cache_root, executor, progress)
         model_eps, _ = split_episodes(cs.dataset.episode_ids, sc.data.split.model_fraction, sc.seed)
         clf = failure_classifier(cs.dataset, data_key(sc), model_eps, sc.models, sc.seed, cache_root)
         _MEMO.clear()  # one scenario per process at a time
-        _MEMO[key] = _Setup(cs, clf, build_problems(sc, cs.dataset), {})
+        _MEMO[key] = PlanningSetup(cs, clf, build_problems(sc, cs.dataset), {})
     return _MEMO[key]
 
 
-def _critic(setup: _Setup, sc: Scenario, cache_root: str | Path, name: str):
+def built_critic(setup: PlanningSetup, sc: Scenario, cache_root: str | Path, name: str):
+    """The registered critic ``name`` on the setup's samples, built once per process."""
     if name not in setup.built:
-        cs = setup.critics
-
-        def ensemble():
-            return transition_model(cs.dataset, data_key(sc), cs.model_episodes, sc.models, sc.seed, "ensemble",
-                                    cache_root)
-
-        ctx = CriticContext(cs.train, sc.critics, sc.seed, cs.model, ensemble, sc.models.mc_dropout.passes)
-        setup.built[name] = make_critic(name, ctx)
+        setup.built[name] = make_critic(name, critic_context(setup.critics, sc, cache_root))
     return setup.built[name]
 
 
-def segment_scores(plan: Plan, cost: CriticCost) -> np.ndarray:
-    """The critic cost's edge value of each of the plan's segments, with the actions before each as history."""
+def segment_scores(plan: Plan, cost: CriticEdges) -> np.ndarray:
+    """The critic's edge value of each of the plan's segments, with the actions before each as history."""
     if not plan.solved:
         return np.zeros(0)
     starts = np.concatenate([[0], np.cumsum(plan.segment_durations)[:-1]])
@@ -174,17 +170,18 @@ def run_cell(cell: Cell) -> dict[str, list[dict]]:
 
     torch.set_num_threads(1)
     sc, cfg = cell.scenario, cell.scenario.planning
-    setup = _setup(sc, cell.cache_root)
+    setup = planning_setup(sc, cell.cache_root)
     problem = setup.problems[cell.goal]
     n_h = sc.critics.n_history
-    critic = None if cell.variant == "STANDARD" else _critic(setup, sc, cell.cache_root, cell.variant)
-    cost = make_cost(cell.variant, critic, n_h)
-    planner = Planner(problem, setup.critics.model, cost, cfg.planner, setup.classifier)
+    spec = next(v for v in cfg.variants if v.name == cell.variant)
+    critic = None if spec.critic is None else built_critic(setup, sc, cell.cache_root, spec.critic)
+    cost = make_cost(spec.cost, critic, n_h)
+    planner = make_planner(cfg.planner, problem, setup.critics.model, cost, setup.classifier)
     plan = planner.solve(stream(sc.seed, "plan", cell.goal, cell.seed))
     ids = {"plan_id": cell.plan_id, "variant": cell.variant, "goal": cell.goal, "plan_seed": cell.seed}
     yard = np.full(len(plan.actions), np.nan)
-    if YARDSTICK in cfg.variants and plan.solved:
-        scores = segment_scores(plan, make_cost(YARDSTICK, _critic(setup, sc, cell.cache_root, YARDSTICK), n_h))
+    if any(v.critic == YARDSTICK for v in cfg.variants) and plan.solved:
+        scores = segment_scores(plan, CriticEdges(built_critic(setup, sc, cell.cache_root, YARDSTICK), n_h))
         yard = np.repeat(scores, plan.segment_durations)
     stats = plan.stats.summary()
     plan_row = {**ids, "status": plan.status, "cost": plan.cost, "path_length_mm": plan.path_length_mm,
@@ -214,12 +211,13 @@ def run_cell(cell: Cell) -> dict[str, list[dict]]:
 
 def cells(sc: Scenario, cache_root: str | Path, n_goals: int) -> list[Cell]:
     cfg = sc.planning
-    return [Cell(sc, str(cache_root), g, v, s) for g in range(n_goals) for s in range(cfg.seeds) for v in cfg.variants]
+    return [Cell(sc, str(cache_root), g, v.name, s) for g in range(n_goals) for s in range(cfg.seeds)
+            for v in cfg.variants]
 
 
 def run(sc: Scenario, run_dir: RunDir, cache_root: str | Path, executor: Executor, progress=None) -> dict:
     with run_dir.stage("prepare"):
-        setup = _setup(sc, cache_root, executor, progress)
+        setup = planning_setup(sc, cache_root, executor, progress)
         problems = setup.problems
     run_dir.record(cache_keys={**setup.critics.keys, "classifier": setup.classifier.info.get("key")},
                    start_state=problems[0].start.tolist())
@@ -232,7 +230,7 @@ def run(sc: Scenario, run_dir: RunDir, cache_root: str | Path, executor: Executo
                                      progress):
             for k in out:
                 out[k] += res[k]
-    tables = {k: pd.DataFrame(v) for k, v in out.items()}
+    tables = {s.name: s.frame(out[s.name]) for s in (PLANS, ROLLOUTS, PATHS)}
     for name, table in tables.items():
         write_table(table, run_dir.path / name)
     with run_dir.stage("recording"):
@@ -249,3 +247,7 @@ def report(run_dir: str | Path) -> str:
     from bench_critic.reports.planning import write_planning_report
 
     return write_planning_report(run_dir)
+
+
+KINDS.register("planning", Kind(run, report, section="planning"),
+               summary="plan with every variant and roll each plan out (paper Fig. 4, Table I)")

@@ -126,7 +126,7 @@ class HandConfig(Strict):
             return out
 
         if self.model in HANDS:
-            absent = missing(self, HANDS[self.model].overrides, "")
+            absent = missing(self, get_hand(self.model).overrides, "")
             if absent:
                 raise ValueError(f"hand model {self.model!r} sets {', '.join(absent)}: build the config with "
                                  f"HandConfig.for_model({self.model!r}, ...) or from a scenario")

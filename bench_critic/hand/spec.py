@@ -14,6 +14,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from bench_critic.registry import Registry
+
 
 @dataclass(frozen=True)
 class SystemSpec:
@@ -57,24 +59,18 @@ class HandModel:
     overrides: dict = field(default_factory=dict)
 
 
-HANDS: dict[str, HandModel] = {}
+HANDS: Registry[HandModel] = Registry("hand model")
 DEFAULT_HAND = "padded"
 
 
 def register_hand(model: HandModel) -> HandModel:
     """Add a hand design to the registry (a name may be registered once)."""
-    if model.name in HANDS:
-        raise ValueError(f"a hand named {model.name!r} is registered already")
-    HANDS[model.name] = model
-    return model
+    return HANDS.register(model.name, model, summary=model.description)
 
 
 def get_hand(name: str) -> HandModel:
     """The registered hand ``name``, or a ValueError listing the registered ones."""
-    try:
-        return HANDS[name]
-    except KeyError:
-        raise ValueError(f"unknown hand model {name!r}; expected one of {', '.join(sorted(HANDS))}") from None
+    return HANDS.get(name)
 
 
 register_hand(HandModel(

@@ -9,19 +9,20 @@ import torch
 from torch import nn
 
 from bench_critic.models.config import ClassifierConfig
-from bench_critic.models.nets import Standardizer, fold, mlp
+from bench_critic.models.nets import fold, mlp
 from bench_critic.models.train import TrainResult, train
 from bench_critic.models.transition import (
     WEIGHTS,
     ModelFileError,
-    _read_meta,
-    _read_weights,
     check_batch,
     meta_dims,
     net_dims,
+    read_meta,
+    read_weights,
     save_weights,
     torch_seed,
 )
+from bench_critic.standardize import NETWORK_FIT, Standardizer
 
 
 class FailureClassifier:
@@ -51,12 +52,12 @@ class FailureClassifier:
     @classmethod
     def load(cls, directory: str | Path) -> FailureClassifier:
         directory = Path(directory)
-        meta = _read_meta(directory, "classifier")
+        meta = read_meta(directory, "classifier")
         config = ClassifierConfig.model_validate(meta["config"])
         state_dim, action_dim = meta_dims(meta)
         net = mlp(state_dim + action_dim, 1, config.hidden, config.layers, config.dropout)
         try:
-            net.load_state_dict(_read_weights(directory, meta))
+            net.load_state_dict(read_weights(directory, meta))
         except RuntimeError as err:
             raise ModelFileError(f"{directory / WEIGHTS}: weights do not fit the described network: {err}") from None
         return cls(net, config, state_dim, meta.get("info", {}))
@@ -77,7 +78,7 @@ def fit_classifier(train_xy: tuple[np.ndarray, np.ndarray, np.ndarray], val_xy: 
     # Failures are rare (~1 % of transitions): weight them so both classes count equally.
     pos_weight = torch.tensor([(len(y) - positives) / positives])
     loss = nn.BCEWithLogitsLoss(reduction="none", pos_weight=pos_weight)
-    x_std = Standardizer.fit(x)
+    x_std = Standardizer.fit(x, **NETWORK_FIT)
     res = train(lambda: mlp(x.shape[1], 1, config.hidden, config.layers, config.dropout),
                 x_std.apply(x), y, x_std.apply(xv), yv, config.train, torch_seed(seed), loss_fn=loss)
     return FailureClassifier(fold(res.net, x_std, None), config, state_dim=train_xy[0].shape[1]), res

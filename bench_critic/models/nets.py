@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import torch
 from torch import nn
+
+from bench_critic.standardize import Standardizer
 
 
 def mlp(n_in: int, n_out: int, hidden: int, layers: int, dropout: float) -> nn.Sequential:
@@ -19,22 +19,6 @@ def mlp(n_in: int, n_out: int, hidden: int, layers: int, dropout: float) -> nn.S
         width = hidden
     mods.append(nn.Linear(width, n_out))
     return nn.Sequential(*mods)
-
-
-@dataclass(frozen=True)
-class Standardizer:
-    """Per-column mean and standard deviation (columns with no spread get a scale of 1)."""
-
-    mean: torch.Tensor
-    std: torch.Tensor
-
-    @classmethod
-    def fit(cls, x: torch.Tensor) -> Standardizer:
-        std = x.std(dim=0)
-        return cls(x.mean(dim=0), torch.where(std > 1e-8, std, torch.ones_like(std)))
-
-    def apply(self, x: torch.Tensor) -> torch.Tensor:
-        return (x - self.mean) / self.std
 
 
 def fold(net: nn.Sequential, inputs: Standardizer, outputs: Standardizer | None) -> nn.Sequential:

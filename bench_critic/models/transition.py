@@ -18,9 +18,10 @@ from torch import nn
 
 from bench_critic.hand.spec import TWO_FINGER_SPEC
 from bench_critic.models.config import TransitionConfig
-from bench_critic.models.nets import Standardizer, fold, mlp
+from bench_critic.models.nets import fold, mlp
 from bench_critic.models.train import TrainResult, train
 from bench_critic.seeding import child_seed
+from bench_critic.standardize import NETWORK_FIT, Standardizer
 from bench_critic.tracking.atomic import atomic_write, atomic_write_json, sha256_file
 
 WEIGHTS = "weights.pt"
@@ -184,9 +185,9 @@ class TransitionModel:
     def load(cls, directory: str | Path) -> TransitionModel:
         """Load a saved model; a missing, corrupt or mismatched file raises ``ModelFileError``."""
         directory = Path(directory)
-        meta = _read_meta(directory, "transition")
+        meta = read_meta(directory, "transition")
         config = TransitionConfig.model_validate(meta["config"])
-        state = _read_weights(directory, meta)
+        state = read_weights(directory, meta)
         state_dim, action_dim = meta_dims(meta)
         nets = []
         for m in range(int(meta["members"])):
@@ -208,7 +209,7 @@ def save_weights(directory: Path, state: dict[str, torch.Tensor], meta: dict) ->
     return directory
 
 
-def _read_meta(directory: Path, kind: str) -> dict:
+def read_meta(directory: Path, kind: str) -> dict:
     path = directory / META
     try:
         meta = json.loads(path.read_text())
@@ -219,7 +220,7 @@ def _read_meta(directory: Path, kind: str) -> dict:
     return meta
 
 
-def _read_weights(directory: Path, meta: dict) -> dict[str, torch.Tensor]:
+def read_weights(directory: Path, meta: dict) -> dict[str, torch.Tensor]:
     path = directory / WEIGHTS
     if not path.is_file():
         raise ModelFileError(f"{path}: weights file missing")
@@ -249,7 +250,7 @@ def fit_transition(train_xy: tuple[np.ndarray, np.ndarray, np.ndarray], train_ep
     """
     x, y = transition_arrays(*train_xy)
     xv, yv = transition_arrays(*val_xy)
-    x_std, y_std = Standardizer.fit(x), Standardizer.fit(y)
+    x_std, y_std = Standardizer.fit(x, **NETWORK_FIT), Standardizer.fit(y, **NETWORK_FIT)
     xn, yn, xvn, yvn = x_std.apply(x), y_std.apply(y), x_std.apply(xv), y_std.apply(yv)
     results, nets = [], []
     episodes = np.asarray(train_episodes)

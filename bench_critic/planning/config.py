@@ -4,17 +4,16 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from pydantic import Field, model_validator
+from pydantic import Field, SerializeAsAny, field_validator, model_validator
 
 from bench_critic.config_base import PositiveFloat, PositiveInt, Strict
 from bench_critic.planning.geometry import Circle, Obstacle, Polygon, horseshoe
+from bench_critic.planning.interfaces import DEFAULT_PLANNER, PLANNERS, PlannerConfig
+from bench_critic.planning.variants import VariantSpec
 
 Point = tuple[float, float]
-
-# The planning variants, as scenarios and tables spell them: STANDARD minimizes path length, the others
-# the cumulative moving average of that critic's predicted error (planning/costs.py).
-VARIANTS = ("STANDARD", "CRITIC", "H-CRITIC", "EXACT-GP", "ENSEMBLE", "MC-DROPOUT")
-
+# The critic every plan is also scored by (``hcritic_mean_mm`` in the plans table), where a variant uses it.
+YARDSTICK = "H-CRITIC"
 
 class CircleSpec(Strict):
     center: Point
@@ -99,36 +98,11 @@ class WorkspaceSpec(Strict):
     min_visits: PositiveInt = 5
 
 
-class PlannerConfig(Strict):
-    """The tree planner's settings (planning/planner.py)."""
-
-    iterations: PositiveInt = 4000
-    # Wall-clock limit; None plans to the iteration budget only (then same seed -> same plan).
-    time_limit_s: PositiveFloat | None = None
-    goal_bias: Annotated[float, Field(ge=0, le=1)] = 0.1
-    # Candidate actions per node, sampled from [-1, 1]^2, each held for a duration drawn from this range.
-    candidates: PositiveInt = 8
-    duration: tuple[PositiveInt, PositiveInt] = (1, 10)
-    # Best-near selection: among nodes within this radius of the sample, the lowest f = cost + heuristic.
-    selection_radius: PositiveFloat = 2.0
-    # The nearness metric: mm of position per N of tendon load.
-    load_weight_mm_per_n: Annotated[float, Field(ge=0)] = 0.5
-    # Propagate all candidates of a node in one batched model call (False: one call per candidate).
-    batch: bool = True
-    # Keep extending a new node while it gets closer to the goal (DIRT's greedy continuation).
-    greedy: bool = True
-
-    @model_validator(mode="after")
-    def _ordered(self) -> PlannerConfig:
-        if self.duration[0] > self.duration[1]:
-            raise ValueError(f"duration must be (low, high) with low <= high, got {self.duration}")
-        return self
-
-
 class PlanningConfig(Strict):
     """Planning problems, variants and rollouts of a planning scenario."""
 
-    variants: list[str] = ["STANDARD", "CRITIC", "H-CRITIC"]
+    # What is compared (planning/variants.py): STANDARD, a registered critic's name, or {name, cost, critic}.
+    variants: Annotated[list[VariantSpec], Field(min_length=1)]
     seeds: PositiveInt = 5
     rollouts: PositiveInt = 10
     goals: list[GoalSpec] = []
@@ -139,15 +113,20 @@ class PlanningConfig(Strict):
     clearance_mm: Annotated[float, Field(ge=0)] = 0.5
     # A transition is invalid where the failure classifier's probability reaches this.
     failure_threshold: Annotated[float, Field(gt=0, le=1)] = 0.5
-    planner: PlannerConfig = PlannerConfig()
+    # A registered planner's settings (bench-critic list); ``name`` selects it, the tree planner by default.
+    planner: SerializeAsAny[PlannerConfig] = Field(
+        default_factory=lambda: PLANNERS.validate_config({}, default=DEFAULT_PLANNER))
+
+    @field_validator("planner", mode="before")
+    @classmethod
+    def _planner(cls, v: object) -> object:
+        return PLANNERS.validate_config(v, default=DEFAULT_PLANNER)
 
     @model_validator(mode="after")
     def _check(self) -> PlanningConfig:
-        unknown = [v for v in self.variants if v not in VARIANTS]
-        if unknown:
-            raise ValueError(f"unknown variant {unknown[0]!r}; expected one of {', '.join(VARIANTS)}")
-        if len(set(self.variants)) != len(self.variants) or not self.variants:
-            raise ValueError("variants must be a non-empty list without repeats")
+        names = [v.name for v in self.variants]
+        if len(set(names)) != len(names):
+            raise ValueError(f"variants must not repeat a name, got {names}")
         if not self.goals and self.random_goals is None:
             raise ValueError("give goals, random_goals or both")
         return self

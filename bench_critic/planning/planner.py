@@ -27,13 +27,43 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Annotated, Literal
 
 import numpy as np
+from pydantic import Field, model_validator
 from scipy.spatial import cKDTree
 
-from bench_critic.planning.config import PlannerConfig
+from bench_critic.config_base import PositiveFloat, PositiveInt
 from bench_critic.planning.costs import path_length_mm
+from bench_critic.planning.interfaces import PLANNERS, Cost, PlannerConfig
 from bench_critic.planning.problem import Problem
+
+
+class TreePlannerConfig(PlannerConfig):
+    """The tree planner's settings."""
+
+    name: Literal["tree"] = "tree"
+    iterations: PositiveInt = 4000
+    # Wall-clock limit; None plans to the iteration budget only (then same seed -> same plan).
+    time_limit_s: PositiveFloat | None = None
+    goal_bias: Annotated[float, Field(ge=0, le=1)] = 0.1
+    # Candidate actions per node, sampled from [-1, 1]^2, each held for a duration drawn from this range.
+    candidates: PositiveInt = 8
+    duration: tuple[PositiveInt, PositiveInt] = (1, 10)
+    # Best-near selection: among nodes within this radius of the sample, the lowest f = cost + heuristic.
+    selection_radius: PositiveFloat = 2.0
+    # The nearness metric: mm of position per N of tendon load.
+    load_weight_mm_per_n: Annotated[float, Field(ge=0)] = 0.5
+    # Propagate all candidates of a node in one batched model call (False: one call per candidate).
+    batch: bool = True
+    # Keep extending a new node while it gets closer to the goal (DIRT's greedy continuation).
+    greedy: bool = True
+
+    @model_validator(mode="after")
+    def _ordered(self) -> TreePlannerConfig:
+        if self.duration[0] > self.duration[1]:
+            raise ValueError(f"duration must be (low, high) with low <= high, got {self.duration}")
+        return self
 
 
 @dataclass
@@ -146,13 +176,15 @@ class _Candidates:
     durations: np.ndarray  # (K,)
 
 
+@PLANNERS.register("tree", config=TreePlannerConfig,
+                   summary="anytime best-near tree search in the spirit of DIRT (this package)")
 class Planner:
     """The tree planner over ``dynamics`` (``rollout(states (B, D), actions (B, T, 2)) -> (B, T + 1, D)``).
 
-    ``classifier`` (optional) answers ``prob(states, actions)``; ``cost`` is from planning/costs.py.
+    ``classifier`` (optional) answers ``prob(states, actions)``; ``cost`` is a registered cost (planning/interfaces.py).
     """
 
-    def __init__(self, problem: Problem, dynamics, cost, config: PlannerConfig, classifier=None):
+    def __init__(self, problem: Problem, dynamics, cost: Cost, config: TreePlannerConfig, classifier=None):
         self.problem = problem
         self.dynamics = dynamics
         self.cost = cost
@@ -164,7 +196,7 @@ class Planner:
         w = np.ones(self.dim)
         w[2:] = config.load_weight_mm_per_n
         self._metric_weight = w
-        self._queries_critic = int(getattr(cost, "critic", None) is not None)  # one critic query per new edge
+        self._queries_critic = int(cost.needs_critic)  # one critic query per new edge
 
     # ------------------------------------------------------------------ helpers
     def _goal_gap(self, xy) -> np.ndarray:

@@ -18,6 +18,22 @@ class ProblemError(ValueError):
     """A planning problem that cannot be posed (goal in an obstacle, outside the workspace, ...)."""
 
 
+def cell_centres(x0: float, y0: float, cell_mm: float, mask) -> np.ndarray:
+    """(n, 2) centres (mm) of the cells where ``mask`` is non-zero; ``mask[i, j]`` is the cell whose lower-left
+    corner is ``(x0 + j * cell_mm, y0 + i * cell_mm)``."""
+    i, j = np.nonzero(mask)
+    return np.stack([x0 + (j + 0.5) * cell_mm, y0 + (i + 0.5) * cell_mm], axis=1)
+
+
+def workspace_cell_centres(spec: dict) -> np.ndarray:
+    """The occupied cells' centres of a workspace spec (:meth:`Workspace.spec`, as ``problem.json`` stores it)."""
+    cell = float(spec["cell_mm"])
+    mask = np.asarray(spec["mask"])
+    if mask.ndim != 2 or not (cell > 0):
+        raise ValueError(f"workspace: expected a 2-D mask and cell_mm > 0, got shape {mask.shape}, cell_mm {cell}")
+    return cell_centres(float(spec["x0"]), float(spec["y0"]), cell, mask).astype(np.float64).reshape(-1, 2)
+
+
 @dataclass(frozen=True)
 class Workspace:
     """An occupancy grid over object positions (mm): ``mask[i, j]`` is the cell [x0 + j c, y0 + i c)."""
@@ -57,8 +73,7 @@ class Workspace:
         return out
 
     def cell_centres(self) -> np.ndarray:
-        i, j = np.nonzero(self.mask)
-        return np.stack([self.x0 + (j + 0.5) * self.cell_mm, self.y0 + (i + 0.5) * self.cell_mm], axis=1)
+        return cell_centres(self.x0, self.y0, self.cell_mm, self.mask)
 
     def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
         """``n`` positions uniform over the valid cells."""

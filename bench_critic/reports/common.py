@@ -1,5 +1,5 @@
 """What every report shares: its header (title, command, provenance, the instrument line), writing the
-markdown, saving a figure."""
+markdown, saving a figure, formatting numbers and intervals for the tables."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
 
 from bench_critic.tracking.atomic import atomic_write, atomic_write_text  # noqa: E402
 
@@ -35,6 +36,18 @@ def write_report(run_dir: Path, lines: list[str]) -> str:
     return md
 
 
-def save_fig(fig, path: Path) -> None:
-    atomic_write(path, lambda p: fig.savefig(p, dpi=110, format="png"))
+def save_fig(fig, path: Path) -> Path:
+    """Save ``fig`` as a PNG at ``path`` (atomically, 110 dpi), close it and return ``path``."""
+    out = atomic_write(path, lambda p: fig.savefig(p, dpi=110, format="png"))
     plt.close(fig)
+    return out
+
+
+def fmt_number(x: float, digits: int = 1) -> str:
+    """``x`` with ``digits`` decimals, "NA" when it is not finite."""
+    return f"{x:.{digits}f}" if np.isfinite(x) else "NA"
+
+
+def fmt_interval(lo: float, hi: float, digits: int = 1) -> str:
+    """``[lo, hi]`` with ``digits`` decimals, "NA" unless both ends are finite."""
+    return f"[{lo:.{digits}f}, {hi:.{digits}f}]" if np.isfinite(lo) and np.isfinite(hi) else "NA"

@@ -15,6 +15,7 @@ from bench_critic.reports.common import report_header, save_fig, write_report  #
 from bench_critic.reports.intervals import mean_ci  # noqa: E402
 from bench_critic.reports.latex import write_report_table  # noqa: E402
 from bench_critic.tracking.rundir import read_manifest  # noqa: E402
+from bench_critic.tracking.schemas import ACTION_CHANGES, CRITIC_MAP, CRITIC_SWEEP, MAP_DIRECTIONS  # noqa: E402
 from bench_critic.tracking.tables import read_table  # noqa: E402
 
 
@@ -22,7 +23,7 @@ def write_critic_sweep_report(run_dir: str | Path) -> str:
     """Fig. 3 (critic error vs its data) and the calibration table of every critic."""
     run_dir = Path(run_dir)
     manifest = read_manifest(run_dir)
-    table = read_table(run_dir / "critic_sweep")
+    table = read_table(run_dir / "critic_sweep", CRITIC_SWEEP)
     study = manifest["resolved"]["critic_sweep"]
     k_rows = table[table["metric"].str.startswith("k") & table["metric"].str.contains(":")]
     table = table.drop(k_rows.index)
@@ -94,13 +95,25 @@ def write_critic_sweep_report(run_dir: str | Path) -> str:
     return write_report(run_dir, lines)
 
 
+def changes_summary(table: pd.DataFrame) -> pd.DataFrame:
+    """Mean error and 95 % interval per number of action changes, for the future and history segments."""
+    rows = []
+    for segment, count_col, err_col in (("future", "changes_future", "error_future_mm"),
+                                        ("history", "changes_history", "error_history_mm"),
+                                        ("both", "changes_total", "error_total_mm")):
+        t = table.assign(changes_total=table["changes_future"] + table["changes_history"])
+        for changes, g in t.groupby(count_col):
+            mean, lo, hi, n = mean_ci(g[err_col])
+            rows.append({"segment": segment, "changes": int(changes), "n": n, "mean_error_mm": mean,
+                         "ci_low": lo, "ci_high": hi, "mean_steps": float(np.mean(g["steps"]))})
+    return pd.DataFrame(rows)
+
+
 def write_action_changes_report(run_dir: str | Path) -> str:
     """Fig. 2b: the model's error against the number of action changes along the segments."""
-    from bench_critic.experiments.action_changes import changes_summary
-
     run_dir = Path(run_dir)
     manifest = read_manifest(run_dir)
-    table = read_table(run_dir / "samples")
+    table = read_table(run_dir / "samples", ACTION_CHANGES)
     summary = changes_summary(table)
     write_report_table(summary, run_dir / "summary")
     fig, ax = plt.subplots(figsize=(7, 4.6), constrained_layout=True)
@@ -141,10 +154,10 @@ def write_critic_map_report(run_dir: str | Path) -> str:
     """Fig. 5: actual and predicted error over the workspace for four action directions."""
     run_dir = Path(run_dir)
     manifest = read_manifest(run_dir)
-    table = read_table(run_dir / "critic_map")
+    table = read_table(run_dir / "critic_map", CRITIC_MAP)
     cfg = manifest["resolved"]["critic_map"]
     cell, min_n = cfg["cell_mm"], cfg["min_visits"]
-    directions = ("up", "down", "left", "right")
+    directions = MAP_DIRECTIONS
     ix_all = np.floor(table["x_mm"] / cell).astype(int)
     iy_all = np.floor(table["y_mm"] / cell).astype(int)
     x0, y0 = int(ix_all.min()), int(iy_all.min())

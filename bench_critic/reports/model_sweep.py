@@ -10,11 +10,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from bench_critic.reports.common import report_header, write_report  # noqa: E402
+from bench_critic.reports.common import report_header, save_fig, write_report  # noqa: E402
 from bench_critic.reports.intervals import mean_ci  # noqa: E402
 from bench_critic.reports.latex import write_report_table  # noqa: E402
-from bench_critic.tracking.atomic import atomic_write  # noqa: E402
 from bench_critic.tracking.rundir import read_manifest  # noqa: E402
+from bench_critic.tracking.schemas import MODEL_SWEEP  # noqa: E402
 from bench_critic.tracking.tables import read_table  # noqa: E402
 
 
@@ -34,7 +34,7 @@ def write_model_sweep_report(run_dir: str | Path) -> str:
     """Write summary.csv/.parquet, fig2a.png and report.md into ``run_dir``; return the markdown."""
     run_dir = Path(run_dir)
     manifest = read_manifest(run_dir)
-    table = read_table(run_dir / "sweep")
+    table = read_table(run_dir / "sweep", MODEL_SWEEP)
     summary = summarize(table)
     write_report_table(summary, run_dir / "summary")
     baselines = table[~table["predictor"].isin(["model", "classifier"])]
@@ -68,8 +68,7 @@ def write_model_sweep_report(run_dir: str | Path) -> str:
     ax.set_ylabel("open-loop position RMSE (mm)")
     ax.set_title("open-loop error vs data (paper Fig. 2a)")
     ax.legend(fontsize=8)
-    atomic_write(run_dir / "fig2a.png", lambda p: fig.savefig(p, dpi=110, format="png"))
-    plt.close(fig)
+    save_fig(fig, run_dir / "fig2a.png")
 
     def fmt(r):
         return f"{r['mean']:.3f} [{r['ci_low']:.3f}, {r['ci_high']:.3f}]"

@@ -12,8 +12,8 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from bench_critic.planning.problem import Workspace  # noqa: E402
+from bench_critic.reports.common import save_fig  # noqa: E402
 from bench_critic.seeding import generator  # noqa: E402
-from bench_critic.tracking.atomic import atomic_write  # noqa: E402
 
 
 def _region_outline(ax, table: pd.DataFrame, cell_mm: float = 1.0, min_visits: int = 20) -> None:
@@ -61,6 +61,4 @@ def plot_workspace(table: pd.DataFrame, arcs: pd.DataFrame, path: str | Path, ti
         ax.grid(alpha=0.3)
     if title:
         fig.suptitle(title)
-    out = atomic_write(path, lambda p: fig.savefig(p, dpi=110, format="png"))
-    plt.close(fig)
-    return out
+    return save_fig(fig, Path(path))

@@ -1,8 +1,9 @@
 """A run's Rerun recording (``recording.rrd``): written from the stored tables, read back for tests and summaries.
 
-This is the only module in the project that imports :mod:`rerun` (rerun-sdk 0.41.0; an ``.rrd`` is only readable by
-the release that wrote it). Everything is logged to a dedicated :class:`rerun.RecordingStream` (never the global one)
-whose only sink is a file, so parallel writers and tests never share state and no viewer is spawned.
+This module and its sibling :mod:`bench_critic.tracking.recording_layout` (entity paths and shapes) are the only ones
+in the project that import :mod:`rerun` (rerun-sdk 0.41.0; an ``.rrd`` is only readable by the release that wrote it).
+Everything is logged to a dedicated :class:`rerun.RecordingStream` (never the global one) whose only sink is a file,
+so parallel writers and tests never share state and no viewer is spawned.
 
 Entity layout (positions in millimetres in the plane of the fingers, x right, y up, exactly as in the tables)::
 
@@ -28,11 +29,9 @@ Entity layout (positions in millimetres in the plane of the fingers, x right, y 
 Outcome colours: success blue, collision red, drop / overload / limit orange, missed_goal purple (any other outcome
 dark grey). Only solved plans with a planned path get a ``plan`` entity; unsolved plans log nothing.
 
-Entity path parts: ``g{goal}``, the plan seed and the rollout index are integers. A variant name is one part, escaped
-by Rerun's own :func:`rerun.escape_entity_path_part`: ASCII letters, digits, ``-``, ``_`` and ``.`` (and non-ASCII
-letters) are kept as they are, so ``H-CRITIC`` and ``MC-DROPOUT`` stay readable; anything else (``/``, a space, ...)
-is backslash-escaped, which is lossless. Use :func:`plan_entity`, :func:`rollout_entity` and :func:`critic_entity`
-rather than building paths by hand.
+Entity paths and the shapes drawn (circles, obstacle loops, workspace cells, thinned trails) come from
+:mod:`bench_critic.tracking.recording_layout`, which logs nothing; how a variant name is escaped is described there.
+Use :func:`plan_entity`, :func:`rollout_entity` and :func:`critic_entity` rather than building paths by hand.
 
 Default blueprint (sent into the file with ``make_active`` and ``make_default``, so the viewer opens on it even when it
 remembers another layout for the application id): one 2-D spatial view per goal (origin ``/world``, contents
@@ -48,11 +47,10 @@ footer that only a completed write leaves.
 
 from __future__ import annotations
 
-import math
 import re
 import shutil
 import sys
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -64,6 +62,18 @@ from rerun.chunk import RrdReader
 from rerun.error_utils import catch_and_log_exceptions
 
 from bench_critic.tracking.atomic import atomic_write
+from bench_critic.tracking.recording_layout import (
+    circle_loop,
+    critic_entity,
+    goal_entity,
+    obstacle_loops,
+    occupied_cell_centres,
+    plan_entity,
+    rollout_entity,
+    trail_strips,
+    xy_pairs,
+)
+from bench_critic.tracking.schemas import PATHS, PLANS
 
 TIMELINE = "step"
 """The sequence timeline that plans, rollouts and the critic are logged on."""
@@ -87,20 +97,12 @@ OUTCOME_COLORS: dict[str, Color] = {
 }
 FULL_ROLLOUT_ALPHA = 90
 """Opacity (0-255) of a rollout's static full line, so the trail on the ``step`` timeline stands out."""
-TRAIL_MAX_POINTS = 32
-"""A rollout's trail keeps every ``ceil(steps / TRAIL_MAX_POINTS)``-th position (plus the current one), so a rollout
-of n steps costs at most about ``n * (TRAIL_MAX_POINTS + 1)`` trail points rather than ``n**2 / 2``."""
-
-CIRCLE_SEGMENTS = 64
 
 # Line radii and point radii in mm; draw order: higher is drawn on top.
 _LINE_RADIUS = 0.3
 _POINT_RADIUS = 1.2
 _DRAW_ORDER = {"workspace": 0.0, "obstacles": 5.0, "goal": 10.0, "full": 15.0, "plan": 20.0, "trail": 25.0,
                "point": 30.0}
-
-PLAN_COLUMNS = ("plan_id", "variant", "goal", "plan_seed", "status")
-PATH_COLUMNS = ("plan_id", "kind", "rollout", "step", "x_mm", "y_mm", "critic", "outcome")
 
 _ROLLOUT_RE = re.compile(r"/rollouts/[^/]+$")
 _PLAN_RE = re.compile(r"/plan$")
@@ -124,98 +126,7 @@ class RecordingError(RuntimeError):
 
 
 # ---------------------------------------------------------------------------------------------------------------------
-# Entity paths
-
-
-def _part(name: object) -> str:
-    """One entity path part: ``name`` as text, escaped by Rerun's rule (see the module docstring)."""
-    text = str(name)
-    if not text:
-        raise ValueError("an entity path part cannot be empty")
-    return rr.escape_entity_path_part(text)
-
-
-def goal_entity(goal: int) -> str:
-    """``/world/g{goal}``: the space of one planning problem."""
-    return f"/world/g{int(goal)}"
-
-
-def plan_root(goal: int, variant: str, plan_seed: int) -> str:
-    """``/world/g{goal}/{variant}/{plan_seed}``: everything about one plan."""
-    return f"{goal_entity(goal)}/{_part(variant)}/{int(plan_seed)}"
-
-
-def plan_entity(goal: int, variant: str, plan_seed: int) -> str:
-    """The entity of a plan's planned path."""
-    return f"{plan_root(goal, variant, plan_seed)}/plan"
-
-
-def rollout_entity(goal: int, variant: str, plan_seed: int, rollout: int) -> str:
-    """The entity of rollout ``rollout`` of a plan (its moving position and trail; ``/full`` below it)."""
-    return f"{plan_root(goal, variant, plan_seed)}/rollouts/{int(rollout)}"
-
-
-def critic_entity(goal: int, variant: str, plan_seed: int) -> str:
-    """The time series of the critic's predicted error along a plan."""
-    return f"/critic/g{int(goal)}/{_part(variant)}/{int(plan_seed)}"
-
-
-# ---------------------------------------------------------------------------------------------------------------------
-# Geometry helpers
-
-
-def _xy(points: Any, what: str) -> np.ndarray:
-    arr = np.asarray(points, dtype=np.float64)
-    if arr.ndim != 2 or arr.shape[1] != 2 or not np.isfinite(arr).all():
-        raise ValueError(f"{what}: expected finite [x, y] pairs, got shape {arr.shape}")
-    return arr
-
-
-def circle_loop(center: Sequence[float], radius: float, segments: int = CIRCLE_SEGMENTS) -> np.ndarray:
-    """A closed loop of ``segments`` chords (``segments + 1`` points, first == last) approximating a circle."""
-    if not (radius >= 0 and math.isfinite(radius)):
-        raise ValueError(f"circle radius must be finite and >= 0, got {radius}")
-    c = _xy([center], "circle centre")[0]
-    theta = np.linspace(0.0, 2.0 * math.pi, segments + 1)
-    loop = np.stack([c[0] + radius * np.cos(theta), c[1] + radius * np.sin(theta)], axis=1)
-    loop[-1] = loop[0]
-    return loop
-
-
-def _closed(vertices: Any, what: str) -> np.ndarray:
-    v = _xy(vertices, what)
-    if len(v) < 3:
-        raise ValueError(f"{what}: a polygon needs at least 3 vertices, got {len(v)}")
-    return np.vstack([v, v[:1]])
-
-
-def obstacle_loops(obstacles: Iterable[dict[str, Any]]) -> list[np.ndarray]:
-    """Closed loops outlining each obstacle (``circle`` or ``polygon``)."""
-    loops = []
-    for i, ob in enumerate(obstacles):
-        kind = ob.get("type")
-        if kind == "circle":
-            loops.append(circle_loop(ob["center"], float(ob["radius"])))
-        elif kind == "polygon":
-            loops.append(_closed(ob["vertices"], f"obstacle {i}"))
-        else:
-            raise ValueError(f"obstacle {i}: unknown type {kind!r} (expected 'circle' or 'polygon')")
-    return loops
-
-
-def occupied_cell_centres(workspace: dict[str, Any]) -> tuple[np.ndarray, float]:
-    """Centres of the workspace cells whose mask is non-zero, and the cell size (mm).
-
-    ``mask[i][j]`` is the cell whose lower-left corner is ``(x0 + j * cell_mm, y0 + i * cell_mm)``.
-    """
-    cell = float(workspace["cell_mm"])
-    mask = np.asarray(workspace["mask"])
-    if mask.ndim != 2 or not (cell > 0):
-        raise ValueError(f"workspace: expected a 2-D mask and cell_mm > 0, got shape {mask.shape}, cell_mm {cell}")
-    rows, cols = np.nonzero(mask)
-    centres = np.stack([float(workspace["x0"]) + (cols + 0.5) * cell, float(workspace["y0"]) + (rows + 0.5) * cell],
-                       axis=1)
-    return centres.astype(np.float64).reshape(-1, 2), cell
+# Colours
 
 
 def outcome_color(outcome: str) -> Color:
@@ -225,21 +136,6 @@ def outcome_color(outcome: str) -> Color:
 
 def _faded(color: Color, alpha: int) -> tuple[int, int, int, int]:
     return (color[0], color[1], color[2], alpha)
-
-
-def trail_strips(xy: np.ndarray, max_points: int = TRAIL_MAX_POINTS) -> list[np.ndarray]:
-    """The trail so far at each step: positions ``0, s, 2s, ...`` up to the step, and the step's own position.
-
-    The stride ``s = ceil(len(xy) / max_points)`` is fixed per path, so a trail's vertices stay put as it grows.
-    """
-    stride = max(1, math.ceil(len(xy) / max_points))
-    strips = []
-    for t in range(len(xy)):
-        strip = xy[: t + 1 : stride]
-        if t % stride:
-            strip = np.vstack([strip, xy[t : t + 1]])
-        strips.append(strip)
-    return strips
 
 
 # ---------------------------------------------------------------------------------------------------------------------
@@ -265,12 +161,6 @@ def default_blueprint(goals: Sequence[int]) -> rrb.Blueprint:
                          collapse_panels=False)
 
 
-def _check_columns(table: pd.DataFrame, needed: Sequence[str], name: str) -> None:
-    missing = [c for c in needed if c not in table.columns]
-    if missing:
-        raise ValueError(f"{name} table lacks columns {missing}")
-
-
 def _log_problem(rec: rr.RecordingStream, problem: dict[str, Any]) -> None:
     goal = int(problem["goal"])
     root = goal_entity(goal)
@@ -285,7 +175,7 @@ def _log_problem(rec: rr.RecordingStream, problem: dict[str, Any]) -> None:
     rec.log(f"{root}/goal",
             rr.LineStrips2D([circle_loop(center, float(problem["goal_radius"]))], radii=_LINE_RADIUS,
                             colors=GOAL_COLOR, labels="goal", show_labels=False, draw_order=_DRAW_ORDER["goal"]),
-            rr.Points2D(_xy([center], "goal_center"), radii=_POINT_RADIUS, colors=GOAL_COLOR,
+            rr.Points2D(xy_pairs([center], "goal_center"), radii=_POINT_RADIUS, colors=GOAL_COLOR,
                         draw_order=_DRAW_ORDER["goal"]),
             static=True, strict=True)
     rec.log(f"{root}/success",
@@ -293,7 +183,7 @@ def _log_problem(rec: rr.RecordingStream, problem: dict[str, Any]) -> None:
                             colors=SUCCESS_COLOR, labels="success radius", show_labels=False,
                             draw_order=_DRAW_ORDER["goal"]),
             static=True, strict=True)
-    rec.log(f"{root}/start", rr.Points2D(_xy([problem["start"]], "start"), radii=_POINT_RADIUS * 1.5,
+    rec.log(f"{root}/start", rr.Points2D(xy_pairs([problem["start"]], "start"), radii=_POINT_RADIUS * 1.5,
                                          colors=START_COLOR, labels="start", draw_order=_DRAW_ORDER["point"]),
             static=True, strict=True)
 
@@ -358,10 +248,8 @@ def _log_rollout(rec: rr.RecordingStream, plan: Any, k: int, rows: pd.DataFrame)
 
 def _log_all(rec: rr.RecordingStream, problems: list[dict[str, Any]], plans: pd.DataFrame,
              paths: pd.DataFrame) -> None:
-    if paths.empty:  # no plan was solved: an empty table may have been built without its columns
-        paths = paths.reindex(columns=PATH_COLUMNS)
-    _check_columns(plans, PLAN_COLUMNS, "plans")
-    _check_columns(paths, PATH_COLUMNS, "paths")
+    plans = PLANS.check(plans, "recording input")
+    paths = PATHS.check(paths, "recording input")  # an empty one (no plan solved) may come without columns
     goals = sorted({int(p["goal"]) for p in problems})
     if len(goals) != len(problems):
         raise ValueError("problems: goal indices must be distinct")
@@ -394,8 +282,9 @@ def write_recording(path: str | Path, problems: list[dict[str, Any]], plans: pd.
     """Write the run's Rerun recording to ``path`` atomically and return ``path``.
 
     ``problems`` holds one dict per planning problem, ``plans`` one row per plan and ``paths`` one row per step of a
-    planned or rolled-out path (see the module docstring for the layout). Bad input raises ``ValueError`` and leaves
-    ``path`` untouched; so does any other failure.
+    planned or rolled-out path (see the module docstring for the layout), checked against
+    :data:`~bench_critic.tracking.schemas.PLANS` and :data:`~bench_critic.tracking.schemas.PATHS`. Bad input raises
+    ``ValueError`` and leaves ``path`` untouched; so does any other failure.
     """
 
     def write(tmp: Path) -> None:

@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pandas as pd
 
 from bench_critic.tracking.atomic import atomic_write
+
+if TYPE_CHECKING:
+    from bench_critic.tracking.schemas import TableSchema
 
 
 def write_table(table: pd.DataFrame, stem: str | Path, csv: bool = True) -> tuple[Path, Path | None]:
@@ -19,6 +23,9 @@ def write_table(table: pd.DataFrame, stem: str | Path, csv: bool = True) -> tupl
     return parquet, out
 
 
-def read_table(stem: str | Path) -> pd.DataFrame:
-    """Read ``<stem>.parquet``."""
-    return pd.read_parquet(Path(stem).with_suffix(".parquet"))
+def read_table(stem: str | Path, schema: TableSchema | None = None) -> pd.DataFrame:
+    """Read ``<stem>.parquet``; with a ``schema``, check it (:meth:`TableSchema.check`: a ``ValueError`` naming
+    the file when it does not fit; an empty table stored without columns comes back with the declared ones)."""
+    path = Path(stem).with_suffix(".parquet")
+    table = pd.read_parquet(path)
+    return table if schema is None else schema.check(table, str(path))

@@ -5,7 +5,9 @@ import time
 import numpy as np
 import pytest
 
-from bench_critic.critics.gp import GPHyper, InputScaler, LocalGP, reference_local_gp_predict
+from bench_critic.critics.gp_model import GPHyper
+from bench_critic.critics.local_gp import LocalGP, reference_local_gp_predict
+from bench_critic.standardize import Standardizer
 
 K = 20
 REFERENCE_QUERIES = 5
@@ -21,7 +23,7 @@ def _setup(dim, n):
         rng = np.random.default_rng(0)
         x = rng.normal(size=(n, dim))
         e = 5.0 + np.sin(x[:, 0]) + 0.1 * rng.normal(size=n)
-        scaler = InputScaler.fit(x)
+        scaler = Standardizer.fit(x)
         # Fixed hyperparameters: speed does not depend on their values, and fitting them is not what is timed.
         hyper = GPHyper(np.full(dim, np.sqrt(dim)), 1.0, 0.01, float(np.quantile(e, 0.9)))
         t = time.perf_counter()
@@ -76,7 +78,7 @@ def test_local_gp_queries_per_second(benchmark, batch, dim, n):
 @pytest.mark.parametrize("n_max", [500, 1000, 2000, 4000])
 def test_exact_gp_fit_seconds_by_subsample_size(benchmark, n_max):
     """How the exact GP's cost grows with its subsample (O(n^3) Cholesky per marginal-likelihood step)."""
-    from bench_critic.critics.gp import ExactGPCritic
+    from bench_critic.critics.exact_gp import ExactGPCritic
 
     rng = np.random.default_rng(0)
     x = rng.normal(size=(n_max, 87))

@@ -10,9 +10,8 @@ import time
 import numpy as np
 import pytest
 
-from bench_critic.experiments.planning import _critic, _setup
-from bench_critic.planning.costs import make_cost
-from bench_critic.planning.planner import Planner
+from bench_critic.experiments.planning import built_critic, planning_setup
+from bench_critic.planning.interfaces import make_cost, make_planner
 
 ITERATIONS = 1500
 SEEDS = 3
@@ -23,17 +22,18 @@ _RESULTS: dict = {}
 
 @pytest.fixture(scope="module")
 def setup(quick_scenario, quick_cache, quick_data):
-    return _setup(quick_scenario, quick_cache)
+    return planning_setup(quick_scenario, quick_cache)
 
 
 @pytest.mark.parametrize("batch", [True, False], ids=["batched", "one-at-a-time"])
 @pytest.mark.parametrize("variant", ["STANDARD", "H-CRITIC"])
 def test_planner_nodes_per_second(benchmark, setup, quick_scenario, quick_cache, variant, batch):
     sc = quick_scenario
-    critic = None if variant == "STANDARD" else _critic(setup, sc, quick_cache, variant)
-    cost = make_cost(variant, critic, sc.critics.n_history)
+    spec = next(v for v in sc.planning.variants if v.name == variant)
+    critic = None if spec.critic is None else built_critic(setup, sc, quick_cache, spec.critic)
+    cost = make_cost(spec.cost, critic, sc.critics.n_history)
     config = sc.planning.planner.model_copy(update={"iterations": ITERATIONS, "batch": batch})
-    planner = Planner(setup.problems[0], setup.critics.model, cost, config, setup.classifier)
+    planner = make_planner(config, setup.problems[0], setup.critics.model, cost, setup.classifier)
     plans = []
 
     def solve_all():

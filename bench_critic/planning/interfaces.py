@@ -1,0 +1,98 @@
+"""The planner's extension points: costs and planners, each a registry with the contract it states.
+
+A **cost** gives each new edge a value (``edge``), folds it into the child's cost (``accumulate``) and bounds
+the cost-to-go from below (``heuristic``). ``monotone`` says whether a node's cost can only grow along a
+branch: then branch and bound may retire tree nodes and, with an admissible heuristic, keeps optimality.
+A cost class registers itself with its settings model (``name`` selects it in a scenario)::
+
+    class LengthPenalty(CostConfig):
+        weight: float = 1.0
+
+    @COSTS.register("length_penalty", config=LengthPenalty)
+    class LengthPenaltyCost: ...   # __init__(config, critic, n_history); needs_critic: ClassVar[bool]
+
+A **planner** is built from a problem, the learned dynamics, a cost, its settings and the failure classifier,
+and ``solve(seed)`` returns a :class:`~bench_critic.planning.planner.Plan` (its ``stats`` the search's counts
+and anytime trace). It registers itself the same way, with its settings model.
+
+Nothing here imports the hand: planners see only learned models and the data's workspace.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar, Protocol, runtime_checkable
+
+import numpy as np
+
+from bench_critic.config_base import Strict
+from bench_critic.registry import Registry
+
+
+@runtime_checkable
+class Cost(Protocol):
+    name: str
+    n_history: int  # past actions the edge cost needs (0: none)
+    monotone: bool
+    needs_critic: bool  # whether each new edge costs a critic query
+
+    def edge(self, states: np.ndarray, actions: np.ndarray, durations: np.ndarray, histories: np.ndarray | None,
+             trajectories: list[np.ndarray] | None) -> np.ndarray:
+        """(B,) values of B edges: each from ``states[b]`` holding ``actions[b]`` for ``durations[b]`` steps,
+        after the ``histories[b]`` (n_history, 2) actions; ``trajectories[b]`` the model's predicted states."""
+
+    def accumulate(self, parent_cost: Any, edge_cost: Any, parent_depth: Any) -> np.ndarray:
+        """The child's cost from its parent's cost, the edge's value and the parent's depth (edges from the root)."""
+
+    def heuristic(self, goal_distance: Any) -> np.ndarray:
+        """A lower bound on the cost-to-go from a node ``goal_distance`` mm from the goal disc's edge."""
+
+
+class CostConfig(Strict):
+    """Settings of a registered cost (``cost:`` of a planning variant); ``name`` selects it."""
+
+    name: str
+
+
+class CostClass(Protocol):
+    needs_critic: ClassVar[bool]  # built with a critic (and refused without one)
+
+    def __call__(self, config: CostConfig, critic: Any = None, n_history: int = 0) -> Cost: ...
+
+
+class PlannerConfig(Strict):
+    """Settings of a registered planner (``planning.planner``); ``name`` selects it."""
+
+    name: str
+
+
+@runtime_checkable
+class Planner(Protocol):
+    def solve(self, seed: int, iterations: int | None = None, time_limit_s: float | None = None) -> Any: ...
+
+
+class PlannerClass(Protocol):
+    def __call__(self, problem: Any, dynamics: Any, cost: Cost, config: PlannerConfig,
+                 classifier: Any = None) -> Planner: ...
+
+
+COSTS: Registry[CostClass] = Registry("cost", builtins=("bench_critic.planning.costs",))
+PLANNERS: Registry[PlannerClass] = Registry("planner", builtins=("bench_critic.planning.planner",))
+DEFAULT_PLANNER = "tree"
+
+
+def make_cost(config: CostConfig | str | dict, critic: Any = None, n_history: int = 0) -> Cost:
+    """The registered cost ``config`` names (a name, a mapping or a validated config), on ``critic``."""
+    config = COSTS.validate_config(config)
+    cls = COSTS.get(config.name)
+    if cls.needs_critic and critic is None:
+        raise ValueError(f"the {config.name!r} cost needs a critic")
+    if not cls.needs_critic and critic is not None:
+        raise ValueError(f"the {config.name!r} cost takes no critic")
+    return cls(config, critic, n_history)
+
+
+def make_planner(config: PlannerConfig | str | dict, problem: Any, dynamics: Any, cost: Cost,
+                 classifier: Any = None) -> Planner:
+    """The registered planner ``config`` names, on ``problem`` with ``dynamics`` and ``cost``."""
+    config = PLANNERS.validate_config(config, default=DEFAULT_PLANNER)
+    return PLANNERS.get(config.name)(problem, dynamics, cost, config, classifier)

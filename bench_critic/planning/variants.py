@@ -1,0 +1,72 @@
+"""Planning variants: what a planning scenario compares. A variant is a name (its label in every table), a
+registered cost and, where the cost needs one, a registered critic.
+
+Two shorthands cover the paper's variants: ``STANDARD`` is the path-length cost, and the name of any
+registered critic is the paper's moving-average cost on that critic. Anything else is spelled out::
+
+    variants:
+      - STANDARD
+      - H-CRITIC
+      - {name: H-CRITIC-SUM, cost: {name: accumulated}, critic: H-CRITIC}
+
+A shorthand variant is stored as its name (so a scenario's resolved form and hash read as written).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from pydantic import Field, SerializeAsAny, model_serializer, model_validator
+
+from bench_critic.config_base import Strict
+from bench_critic.critics.registry import CRITICS
+from bench_critic.planning.interfaces import COSTS, CostConfig
+
+STANDARD = "STANDARD"  # the baseline every report compares with
+_SHORT_COSTS = {"baseline": "path_length", "critic": "moving_average"}
+
+
+def expand(name: str) -> dict:
+    """The variant a shorthand name stands for."""
+    if name == STANDARD:
+        return {"name": name, "cost": {"name": _SHORT_COSTS["baseline"]}, "critic": None}
+    if name in CRITICS:
+        return {"name": name, "cost": {"name": _SHORT_COSTS["critic"]}, "critic": name}
+    raise ValueError(f"unknown variant {name!r}: expected {STANDARD}, a registered critic "
+                     f"({', '.join(CRITICS.names())}) or a mapping with name, cost and critic")
+
+
+class VariantSpec(Strict):
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.+-]+$")]
+    cost: SerializeAsAny[CostConfig]
+    critic: str | None = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _expand(cls, v: Any) -> Any:
+        if isinstance(v, str):
+            v = expand(v)
+        if isinstance(v, dict) and "cost" in v:
+            v = {**v, "cost": COSTS.validate_config(v["cost"])}
+        return v
+
+    @model_validator(mode="after")
+    def _critic_fits_cost(self) -> VariantSpec:
+        needs = COSTS.get(self.cost.name).needs_critic
+        if needs and self.critic is None:
+            raise ValueError(f"variant {self.name!r}: the {self.cost.name!r} cost needs a critic")
+        if not needs and self.critic is not None:
+            raise ValueError(f"variant {self.name!r}: the {self.cost.name!r} cost takes no critic")
+        if self.critic is not None:
+            CRITICS.check(self.critic)
+        return self
+
+    @model_serializer(mode="wrap")
+    def _shorthand(self, handler) -> Any:
+        full = handler(self)
+        try:
+            short = expand(self.name)
+        except ValueError:
+            return full
+        same = full.get("critic") == short["critic"] and full.get("cost") == short["cost"]
+        return self.name if same else full

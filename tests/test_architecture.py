@@ -1,0 +1,108 @@
+"""The package's boundaries, read from its source: module sizes, imports across packages, import circles,
+the planner's independence from the hand, and names spelled in one place."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+from bench_critic.critics.registry import CRITICS
+from bench_critic.planning.variants import STANDARD
+
+PACKAGE = Path(__file__).resolve().parents[1] / "bench_critic"
+MAX_LINES = 450
+
+
+def modules() -> dict[str, Path]:
+    out = {}
+    for path in sorted(PACKAGE.rglob("*.py")):
+        parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+        out[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+    return out
+
+
+def _runtime_imports(tree: ast.AST) -> list[ast.ImportFrom | ast.Import]:
+    """Every import statement, at any depth, except those under ``if TYPE_CHECKING:``."""
+    found = []
+
+    def visit(node: ast.AST) -> None:
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.If) and getattr(child.test, "id", None) == "TYPE_CHECKING":
+                continue
+            if isinstance(child, ast.Import | ast.ImportFrom):
+                found.append(child)
+            visit(child)
+
+    visit(tree)
+    return found
+
+
+def import_graph() -> dict[str, list[tuple[str, list[str]]]]:
+    """module -> [(imported bench_critic module, names imported from it)]."""
+    mods = modules()
+    graph = {}
+    for name, path in mods.items():
+        edges = []
+        for node in _runtime_imports(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("bench_critic"):
+                edges.append((node.module, [a.name for a in node.names]))
+            elif isinstance(node, ast.Import):
+                edges += [(a.name, []) for a in node.names if a.name.startswith("bench_critic")]
+        graph[name] = edges
+    return graph
+
+
+def package_of(module: str) -> str:
+    parts = module.split(".")
+    return ".".join(parts[:2]) if len(parts) > 2 or (PACKAGE / parts[-1]).is_dir() else "bench_critic"
+
+
+def test_no_module_is_over_the_size_limit():
+    sizes = {name: len(path.read_text().splitlines()) for name, path in modules().items()}
+    assert {n: s for n, s in sizes.items() if s > MAX_LINES} == {}
+
+
+def test_no_private_name_is_imported_across_packages():
+    crossing = [(mod, target, name) for mod, edges in import_graph().items() for target, names in edges
+                for name in names if name.startswith("_") and package_of(mod) != package_of(target)]
+    assert crossing == []
+
+
+def find_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Import circles of ``graph`` (module -> modules it imports), each as the path that closes it."""
+    state: dict[str, int] = {}
+    cycles = []
+
+    def visit(node: str, stack: list[str]) -> None:
+        state[node] = 1
+        for nxt in sorted(graph.get(node, ())):
+            if state.get(nxt) == 1:
+                cycles.append([*stack[stack.index(nxt):], nxt])
+            elif nxt not in state:
+                visit(nxt, [*stack, nxt])
+        state[node] = 2
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m, [m])
+    return cycles
+
+
+def test_the_import_graph_has_no_circles():
+    assert find_cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c", "a"]]  # it finds one
+    graph = {m: {t for t, _ in edges if t in modules() and t != m} for m, edges in import_graph().items()}
+    assert find_cycles(graph) == []
+
+
+def test_the_planner_sees_only_learned_models():
+    hand = [(m, t) for m, edges in import_graph().items() if m.startswith("bench_critic.planning")
+            for t, _ in edges if t.startswith("bench_critic.hand")]
+    assert hand == []
+
+
+@pytest.mark.parametrize("name", [STANDARD, *CRITICS.names()])
+def test_a_variant_name_is_spelled_in_at_most_two_modules(name):
+    spelled = [m for m, path in modules().items() if f'"{name}"' in path.read_text()]
+    assert 1 <= len(spelled) <= 2, spelled
