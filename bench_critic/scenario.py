@@ -23,7 +23,7 @@ from bench_critic.critics.config import CriticsConfig
 from bench_critic.data.config import DataConfig
 from bench_critic.executors import EXECUTORS
 from bench_critic.experiments import KINDS, study_sections
-from bench_critic.experiments.config import CriticMapConfig, CriticSweepConfig, ModelSweepConfig
+from bench_critic.experiments.config import CriticMapConfig, CriticSweepConfig, ModelSweepConfig, RankingConfig
 from bench_critic.hand.config import HandConfig
 from bench_critic.hashing import config_hash
 from bench_critic.models.config import ModelsConfig
@@ -85,6 +85,7 @@ class Scenario(Strict):
     critic_sweep: CriticSweepConfig | None = None
     critic_map: CriticMapConfig | None = None
     planning: PlanningConfig | None = None
+    ranking: RankingConfig | None = None
     execution: ExecutionConfig = ExecutionConfig()
     profile: Literal[PROFILES] = "default"
 
@@ -95,12 +96,15 @@ class Scenario(Strict):
 
     @model_validator(mode="after")
     def _study_section_matches_kind(self) -> Scenario:
-        for kind, section in study_sections().items():
+        by_kind = study_sections()
+        for section in sorted({s for sections in by_kind.values() for s in sections}):
             present = getattr(self, section) is not None
-            if self.kind == kind and not present:
-                raise ValueError(f"kind {kind!r} needs a {section} section")
-            if self.kind != kind and present:
-                raise ValueError(f"{section} is only read by kind {kind!r}, not {self.kind!r}")
+            readers = [k for k, sections in by_kind.items() if section in sections]
+            if section in by_kind[self.kind] and not present:
+                raise ValueError(f"kind {self.kind!r} needs a {section} section")
+            if section not in by_kind[self.kind] and present:
+                raise ValueError(f"{section} is only read by kind {' or '.join(map(repr, readers))}, "
+                                 f"not {self.kind!r}")
         return self
 
     def digest(self) -> str:

@@ -27,6 +27,10 @@ SHRINK = {
     "critic_map": {"critics": SMALL_CRITICS, "critic_map": {"critic": "CRITIC"}},
     "planning": {"critics": SMALL_CRITICS, "planning": {"variants": ["STANDARD", "CRITIC"], "seeds": 1,
                                                         "rollouts": 2, "planner": {"iterations": 300}}},
+    # An open goal 5 mm towards the palm from the grasp: every plan solves, so every critic scores some.
+    "plan_ranking": {"critics": SMALL_CRITICS, "ranking": {"critics": ["CRITIC", "MC-DROPOUT"]}, "planning": {
+        "variants": ["STANDARD"], "seeds": 4, "rollouts": 3, "planner": {"iterations": 500},
+        "goals": [{"center": [0.0, -95.0], "radius": 1.5, "success_radius": 4.0}]}},
 }
 
 

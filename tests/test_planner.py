@@ -168,3 +168,61 @@ def test_workspace_from_positions():
     assert not ws.contains([(50.0, 50.0), (-3.0, 5.0), (20.0, 5.0)]).any()  # one lone visit is not enough
     samples = ws.sample(rng, 200)
     assert ws.contains(samples).all()
+
+
+class LengthCritic:
+    """Predicts exactly the single integrator's path length over the edge: n steps of |u| * SPEED."""
+
+    with_history = False
+
+    def predict(self, queries):
+        q = np.asarray(queries)
+        return SPEED * q[:, -1] * np.linalg.norm(q[:, -3:-1], axis=1)  # (x, u, n): n last, u before it
+
+
+class ConstantCritic:
+    with_history = False
+
+    def __init__(self, value: float):
+        self.value = value
+
+    def predict(self, queries):
+        return np.full(len(queries), self.value)
+
+
+def test_the_accumulated_critic_cost_is_monotone_and_reaches_the_known_optimum():
+    """Summing a critic that predicts each edge's length is path length by another route: monotone, so branch
+    and bound retires nodes, and the plans approach the closed-form optimum without beating it."""
+    cost = make_cost("accumulated", LengthCritic())
+    assert cost.monotone
+    plans = [solve(cost, 3000, seed=s) for s in range(3)]
+    costs = np.array([p.cost for p in plans])
+    assert all(p.solved for p in plans) and costs.min() >= OPTIMUM - 0.05, (costs, OPTIMUM)
+    assert costs.mean() < 1.12 * OPTIMUM, (costs, OPTIMUM)
+    for p in plans:  # the cost is the plan's length, recomputed from its states
+        assert p.cost == pytest.approx(p.path_length_mm, rel=1e-9)
+
+
+def test_duration_weighted_and_length_penalized_averages_match_their_definitions():
+    critic = HalfPlaneCritic(1.0)
+    weighted = solve(make_cost("duration_weighted", critic), 800, seed=2)
+    starts = np.r_[0, np.cumsum(weighted.segment_durations)[:-1]]
+    edges = np.where(weighted.states[starts, 1] > 0, 5.0, 1.0)
+    assert weighted.cost == pytest.approx(np.average(edges, weights=weighted.segment_durations))
+    cfg = {"name": "average_plus_length", "weight_per_mm": 0.05}
+    penalized = solve(make_cost(cfg, critic), 800, seed=2)
+    starts = np.r_[0, np.cumsum(penalized.segment_durations)[:-1]]
+    edges = np.where(penalized.states[starts, 1] > 0, 5.0, 1.0)
+    assert penalized.cost == pytest.approx(edges.mean() + 0.05 * penalized.path_length_mm)
+
+
+def test_the_risk_aware_cost_keeps_the_critics_margin_from_obstacles():
+    """Obstacles inflated by kappa x the predicted error (here a constant 1 mm): every planned position keeps
+    the clearance plus 2 mm, and the path is no shorter than the optimum around the inflated disc."""
+    cost = make_cost({"name": "risk_aware_length", "kappa": 2.0}, ConstantCritic(1.0))
+    plan = solve(cost, 3000, seed=3)
+    assert plan.solved and plan.stats.critic_calls > 0
+    margin = CLEARANCE + 2.0
+    assert obstacle_clearance([OBSTACLE], plan.states[:, :2]).min() >= margin - 1e-9
+    inflated = shortest_around_disc(START, GOAL, OBSTACLE.center, OBSTACLE.radius + margin) - GOAL_R
+    assert plan.cost >= inflated - 0.05 and plan.cost == pytest.approx(plan.path_length_mm)

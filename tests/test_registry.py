@@ -12,7 +12,8 @@ from bench_critic.cli import main
 from bench_critic.critics.registry import CRITICS
 from bench_critic.executors import LocalExecutor
 from bench_critic.experiments import get_kind
-from bench_critic.planning.interfaces import COSTS, PLANNERS, make_cost
+from bench_critic.planning.costs import path_length_mm
+from bench_critic.planning.interfaces import COSTS, PLANNERS, Branch, make_cost
 from bench_critic.registry import PLUGINS_ENV, Registry, RegistryError, load_plugins, unload_plugin
 from bench_critic.scenario import ScenarioError, load_scenario
 from bench_critic.tracking.rundir import RunDir
@@ -137,10 +138,12 @@ def test_every_registered_cost_keeps_its_contract(name):
     histories = rng.uniform(-1, 1, size=(16, 4, 2))
     edge = np.asarray(cost.edge(states, actions, durations, histories, trajectories))
     assert edge.shape == (16,) and np.isfinite(edge).all() and (edge >= 0).all()
-    parent, depth = rng.uniform(0, 5, size=16), rng.integers(0, 20, size=16)
-    child = np.asarray(cost.accumulate(parent, edge, depth))
+    parent = Branch(rng.integers(1, 20, size=16), rng.integers(20, 200, size=16), rng.uniform(5, 50, size=16))
+    edges = Branch(np.ones(16, dtype=int), durations, [path_length_mm(t) for t in trajectories])
+    parent_cost = rng.uniform(0, 5, size=16)
+    child = np.asarray(cost.accumulate(parent_cost, edge, parent, edges))
     assert np.isfinite(child).all()
-    lowered = np.asarray(cost.accumulate(parent, np.zeros(16), depth)) < parent - 1e-12
+    lowered = np.asarray(cost.accumulate(parent_cost, np.zeros(16), parent, edges)) < parent_cost - 1e-12
     assert lowered.any() != cost.monotone
     h = np.asarray(cost.heuristic(np.array([0.0, 1.0, 5.0])))
     assert h[0] == 0 and (h >= 0).all()

@@ -12,7 +12,7 @@ import numpy as np
 
 from bench_critic.config_base import PositiveFloat
 from bench_critic.critics.registry import CRITICS, CriticContext, CriticOptions
-from bench_critic.planning.interfaces import COSTS, CostConfig
+from bench_critic.planning.interfaces import COSTS, Branch, CostConfig
 
 
 class ToyOptions(CriticOptions):
@@ -47,6 +47,7 @@ class StepsCost:
 
     needs_critic = False
     monotone = True
+    queries_per_edge = 0
 
     def __init__(self, config: StepsConfig, critic=None, n_history: int = 0):
         self.name, self.n_history, self.weight = "toy_steps", 0, config.weight
@@ -54,8 +55,11 @@ class StepsCost:
     def edge(self, states, actions, durations, histories, trajectories) -> np.ndarray:
         return self.weight * np.asarray(durations, float)
 
-    def accumulate(self, parent_cost, edge_cost, parent_depth) -> np.ndarray:
+    def accumulate(self, parent_cost, edge_cost, parent: Branch, edge: Branch) -> np.ndarray:
         return np.asarray(parent_cost) + np.asarray(edge_cost)
 
     def heuristic(self, goal_distance) -> np.ndarray:
         return np.zeros_like(np.asarray(goal_distance, dtype=float))
+
+    def inflation(self, states, actions, durations, histories) -> None:
+        return None

@@ -2,7 +2,7 @@
 
 Each kind's ``run(scenario, run_dir, cache_root, executor, progress)`` does its stages and writes its
 tables and report into the run directory; its report builder rebuilds the report from those tables.
-``section`` names the scenario section only that kind reads (and needs).
+``sections`` name the study sections of a scenario that kind reads (and needs); no other kind may have them.
 """
 
 from __future__ import annotations
@@ -17,12 +17,12 @@ from bench_critic.registry import Registry
 class Kind:
     run: Callable
     report: Callable
-    section: str | None = None
+    sections: tuple[str, ...] = ()
 
 
 KINDS: Registry[Kind] = Registry("scenario kind", builtins=tuple(
     f"bench_critic.experiments.{m}" for m in ("collect", "model_sweep", "critic_sweep", "action_changes",
-                                               "critic_map", "planning")))
+                                               "critic_map", "planning", "plan_ranking")))
 
 
 def get_kind(name: str) -> Kind:
@@ -30,6 +30,6 @@ def get_kind(name: str) -> Kind:
     return KINDS.get(name)
 
 
-def study_sections() -> dict[str, str]:
-    """Every registered kind's own scenario section, by kind."""
-    return {e.name: e.obj.section for e in KINDS.entries() if e.obj.section}
+def study_sections() -> dict[str, tuple[str, ...]]:
+    """The study sections each registered kind reads, by kind."""
+    return {e.name: e.obj.sections for e in KINDS.entries()}

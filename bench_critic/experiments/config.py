@@ -60,3 +60,17 @@ class CriticMapConfig(Strict):
     @classmethod
     def _known(cls, v: str) -> str:
         return CRITICS.check(v)
+
+
+class RankingConfig(Strict):
+    """The plan-ranking study: the planning section's plans (usually STANDARD's), each scored by these critics
+    along its segments before its rollouts say how good it was."""
+
+    critics: list[str] = Field(default_factory=lambda: list(CRITICS.names()))
+
+    @field_validator("critics")
+    @classmethod
+    def _known(cls, v: list[str]) -> list[str]:
+        if not v:
+            raise ValueError("name at least one registered critic")
+        return CriticSweepConfig._known(v)

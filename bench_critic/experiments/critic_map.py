@@ -64,5 +64,5 @@ def report(run_dir: str | Path) -> str:
     return write_critic_map_report(run_dir)
 
 
-KINDS.register("critic_map", Kind(run, report, section="critic_map"),
+KINDS.register("critic_map", Kind(run, report, sections=("critic_map",)),
                summary="a critic's error over the workspace by action direction (paper Fig. 5)")

@@ -116,5 +116,5 @@ def report(run_dir: str | Path) -> str:
     return write_critic_sweep_report(run_dir)
 
 
-KINDS.register("critic_data_sweep", Kind(run, report, section="critic_sweep"),
+KINDS.register("critic_data_sweep", Kind(run, report, sections=("critic_sweep",)),
                summary="critic error vs critic-data fraction, calibration (paper Fig. 3)")

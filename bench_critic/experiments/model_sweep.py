@@ -150,5 +150,5 @@ def report(run_dir: str | Path) -> str:
     return write_model_sweep_report(run_dir)
 
 
-KINDS.register("model_data_sweep", Kind(run, report, section="model_sweep"),
+KINDS.register("model_data_sweep", Kind(run, report, sections=("model_sweep",)),
                summary="model error vs training-data fraction (paper Fig. 2a)")

@@ -40,7 +40,7 @@ from bench_critic.scenario import Scenario
 from bench_critic.seeding import generator, stream
 from bench_critic.tracking.atomic import atomic_write_text
 from bench_critic.tracking.rundir import RunDir
-from bench_critic.tracking.schemas import PATHS, PLANS, ROLLOUTS
+from bench_critic.tracking.schemas import PATHS, PLANS, ROLLOUTS, SCORES
 from bench_critic.tracking.tables import write_table
 
 
@@ -159,6 +159,7 @@ class Cell:
     goal: int
     variant: str
     seed: int
+    score_with: tuple[str, ...] = ()  # critics that score the plan along its segments (the plan-ranking study)
 
     @property
     def plan_id(self) -> str:
@@ -206,16 +207,31 @@ def run_cell(cell: Cell) -> dict[str, list[dict]]:
                              "steps_executed": len(r.positions) - 1})
             paths += [{**ids, "kind": "rollout", "rollout": r.index, "step": t, "x_mm": x, "y_mm": y,
                        "critic": float("nan"), "outcome": r.outcome} for t, (x, y) in enumerate(r.positions)]
-    return {"plans": [plan_row], "rollouts": rollouts, "paths": paths}
+    scores = []
+    for name in cell.score_with if plan.solved else ():
+        values = segment_scores(plan, CriticEdges(built_critic(setup, sc, cell.cache_root, name), n_h))
+        scores.append({**ids, "critic": name, "sum_mm": float(values.sum()), "mean_mm": float(values.mean()),
+                       "weighted_mm": float(np.average(values, weights=plan.segment_durations))})
+    return {"plans": [plan_row], "rollouts": rollouts, "paths": paths, "scores": scores}
 
 
-def cells(sc: Scenario, cache_root: str | Path, n_goals: int) -> list[Cell]:
+def cells(sc: Scenario, cache_root: str | Path, n_goals: int, score_with: tuple[str, ...] = ()) -> list[Cell]:
     cfg = sc.planning
-    return [Cell(sc, str(cache_root), g, v.name, s) for g in range(n_goals) for s in range(cfg.seeds)
+    return [Cell(sc, str(cache_root), g, v.name, s, score_with) for g in range(n_goals) for s in range(cfg.seeds)
             for v in cfg.variants]
 
 
 def run(sc: Scenario, run_dir: RunDir, cache_root: str | Path, executor: Executor, progress=None) -> dict:
+    tables = plan_and_record(sc, run_dir, cache_root, executor, progress)
+    with run_dir.stage("report"):
+        report(run_dir.path)
+    return tables
+
+
+def plan_and_record(sc: Scenario, run_dir: RunDir, cache_root: str | Path, executor: Executor, progress=None,
+                    score_with: tuple[str, ...] = ()) -> dict:
+    """Plan every cell, roll each plan out, and store the tables (``scores`` too with ``score_with``) and the
+    recording: every stage of a planning run but its report."""
     with run_dir.stage("prepare"):
         setup = planning_setup(sc, cache_root, executor, progress)
         problems = setup.problems
@@ -223,14 +239,14 @@ def run(sc: Scenario, run_dir: RunDir, cache_root: str | Path, executor: Executo
                    start_state=problems[0].start.tolist())
     specs = [p.spec(g) for g, p in enumerate(problems)]  # what reports and the recording draw
     atomic_write_text(run_dir.path / "problem.json", json.dumps({"problems": specs}, indent=1))
-    todo = cells(sc, cache_root, len(problems))
-    out: dict[str, list[dict]] = {"plans": [], "rollouts": [], "paths": []}
+    todo = cells(sc, cache_root, len(problems), score_with)
+    out: dict[str, list[dict]] = {"plans": [], "rollouts": [], "paths": [], "scores": []}
     with run_dir.stage("plan_and_roll_out"):
         for res in run_dir.map_cells("plan_and_roll_out", run_cell, todo, [c.plan_id for c in todo], executor,
                                      progress):
             for k in out:
                 out[k] += res[k]
-    tables = {s.name: s.frame(out[s.name]) for s in (PLANS, ROLLOUTS, PATHS)}
+    tables = {s.name: s.frame(out[s.name]) for s in (PLANS, ROLLOUTS, PATHS, *((SCORES,) if score_with else ()))}
     for name, table in tables.items():
         write_table(table, run_dir.path / name)
     with run_dir.stage("recording"):
@@ -238,8 +254,6 @@ def run(sc: Scenario, run_dir: RunDir, cache_root: str | Path, executor: Executo
 
         write_recording(run_dir.path / "recording.rrd", specs, tables["plans"], tables["paths"],
                         recording_id=f"{sc.name}-{sc.digest()}")
-    with run_dir.stage("report"):
-        report(run_dir.path)
     return tables
 
 
@@ -249,5 +263,5 @@ def report(run_dir: str | Path) -> str:
     return write_planning_report(run_dir)
 
 
-KINDS.register("planning", Kind(run, report, section="planning"),
+KINDS.register("planning", Kind(run, report, sections=("planning",)),
                summary="plan with every variant and roll each plan out (paper Fig. 4, Table I)")

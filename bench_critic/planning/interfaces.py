@@ -20,6 +20,7 @@ Nothing here imports the hand: planners see only learned models and the data's w
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
@@ -28,23 +29,38 @@ from bench_critic.config_base import Strict
 from bench_critic.registry import Registry
 
 
+@dataclass(frozen=True)
+class Branch:
+    """What a cost may know of a branch (a parent node's path from the root) or of a new edge: its edges, control
+    steps and planar length (mm). Fields may be arrays (one value per candidate)."""
+
+    depth: Any
+    steps: Any
+    length_mm: Any
+
+
 @runtime_checkable
 class Cost(Protocol):
     name: str
     n_history: int  # past actions the edge cost needs (0: none)
-    monotone: bool
-    needs_critic: bool  # whether each new edge costs a critic query
+    monotone: bool  # a node's cost never falls along a branch: branch and bound may retire nodes
+    needs_critic: bool  # built on a critic
+    queries_per_edge: int  # critic queries each new edge costs (``edge``)
 
     def edge(self, states: np.ndarray, actions: np.ndarray, durations: np.ndarray, histories: np.ndarray | None,
              trajectories: list[np.ndarray] | None) -> np.ndarray:
         """(B,) values of B edges: each from ``states[b]`` holding ``actions[b]`` for ``durations[b]`` steps,
         after the ``histories[b]`` (n_history, 2) actions; ``trajectories[b]`` the model's predicted states."""
 
-    def accumulate(self, parent_cost: Any, edge_cost: Any, parent_depth: Any) -> np.ndarray:
-        """The child's cost from its parent's cost, the edge's value and the parent's depth (edges from the root)."""
+    def accumulate(self, parent_cost: Any, edge_cost: Any, parent: Branch, edge: Branch) -> np.ndarray:
+        """The child's cost from its parent's cost and branch, and the new edge's value and shape."""
 
     def heuristic(self, goal_distance: Any) -> np.ndarray:
         """A lower bound on the cost-to-go from a node ``goal_distance`` mm from the goal disc's edge."""
+
+    def inflation(self, states: np.ndarray, actions: np.ndarray, durations: np.ndarray,
+                  histories: np.ndarray | None) -> np.ndarray | None:
+        """Extra obstacle clearance (mm) each candidate edge must keep (one critic query for all), or None."""
 
 
 class CostConfig(Strict):

@@ -35,7 +35,8 @@ from scipy.spatial import cKDTree
 
 from bench_critic.config_base import PositiveFloat, PositiveInt
 from bench_critic.planning.costs import path_length_mm
-from bench_critic.planning.interfaces import PLANNERS, Cost, PlannerConfig
+from bench_critic.planning.geometry import obstacle_clearance
+from bench_critic.planning.interfaces import PLANNERS, Branch, Cost, PlannerConfig
 from bench_critic.planning.problem import Problem
 
 
@@ -125,6 +126,7 @@ class _Tree:
         self.cost = np.zeros(capacity)
         self.length = np.zeros(capacity)
         self.depth = np.zeros(capacity, dtype=np.int64)
+        self.steps = np.zeros(capacity, dtype=np.int64)
         self.f = np.zeros(capacity)
         self.goal_gap = np.zeros(capacity)  # distance from the goal disc (mm, 0 inside)
         self.active = np.zeros(capacity, dtype=bool)
@@ -196,7 +198,7 @@ class Planner:
         w = np.ones(self.dim)
         w[2:] = config.load_weight_mm_per_n
         self._metric_weight = w
-        self._queries_critic = int(cost.needs_critic)  # one critic query per new edge
+        self._queries_critic = int(cost.queries_per_edge)
 
     # ------------------------------------------------------------------ helpers
     def _goal_gap(self, xy) -> np.ndarray:
@@ -237,6 +239,14 @@ class Planner:
         inside = self.problem.in_goal(traj[:, 1:, :2]) & within
         first = np.where(inside.any(axis=1), inside.argmax(axis=1) + 1, durations)
         durations = np.minimum(durations, first)
+        if self.problem.obstacles and valid.any():  # a risk-aware cost widens the obstacles by its critic's error
+            hist = np.repeat(tree.history[node][None], k, axis=0) if tree.history is not None else None
+            margin = self.cost.inflation(np.repeat(tree.state[node][None], k, axis=0), actions, durations, hist)
+            if margin is not None:
+                stats.critic_calls += 1
+                clear = obstacle_clearance(self.problem.obstacles, traj[:, 1:, :2])
+                within = steps[None, :] <= durations[:, None]
+                valid &= ((clear >= self.problem.clearance_mm + np.asarray(margin)[:, None]) | ~within).all(axis=1)
         stats.invalid_candidates += int((~valid).sum())
         end_gap = self._goal_gap(traj[np.arange(k), durations, :2])
         order = [int(i) for i in np.flatnonzero(valid)[np.argsort(end_gap[valid], kind="stable")]]
@@ -306,16 +316,19 @@ class Planner:
             edge = float(self.cost.edge(tree.state[node][None], c.actions[k][None], np.array([dur]), hist,
                                         [edge_states])[0])
             stats.critic_calls += self._queries_critic
-            cost = float(self.cost.accumulate(tree.cost[node], edge, tree.depth[node]))
+            edge_length = path_length_mm(edge_states)
+            cost = float(self.cost.accumulate(tree.cost[node], edge,
+                                              Branch(tree.depth[node], tree.steps[node], tree.length[node]),
+                                              Branch(1, dur, edge_length)))
             end = edge_states[-1]
             gap = float(self._goal_gap(end[:2]))
             f = cost + float(self.cost.heuristic(gap))
             if f >= best:
                 stats.pruned += 1
                 continue
-            length = tree.length[node] + path_length_mm(edge_states)
             values = dict(state=end, parent=node, action=c.actions[k], duration=dur, edge_cost=edge, cost=cost,
-                          length=length, depth=tree.depth[node] + 1, f=f, goal_gap=gap, edge_states=edge_states)
+                          length=tree.length[node] + edge_length, depth=tree.depth[node] + 1,
+                          steps=tree.steps[node] + dur, f=f, goal_gap=gap, edge_states=edge_states)
             if n_h:
                 values["history"] = np.concatenate([tree.history[node], np.repeat(c.actions[k][None], dur, 0)])[-n_h:]
             child = tree.add(**values)

@@ -204,3 +204,8 @@ ACTION_CHANGES = TableSchema("samples", _columns(
     ("changes_future", "int64"), ("changes_history", "int64"), ("error_future_mm", "float64"),
     ("error_history_mm", "float64"), ("error_total_mm", "float64")))
 """One row per Algorithm 1 sample with its action-change counts and errors (paper Fig. 2b)."""
+
+SCORES = TableSchema("scores", _columns(
+    *_PLAN_IDS, ("critic", "str"), ("sum_mm", "float64"), ("mean_mm", "float64"), ("weighted_mm", "float64")))
+"""One row per (solved plan, critic) of a plan-ranking run: the critic's edge values along the plan's segments,
+summed, averaged and averaged weighted by the segments' steps."""

@@ -1,0 +1,122 @@
+"""The plan-ranking report: can a critic tell good plans from bad ones before they are executed?
+
+Many STANDARD plans, each rolled out open loop, each scored by every critic along its segments (the critic's
+edge value with the segment's start state, action, duration and the actions before it). Per score (each
+critic's accumulated, mean and duration-weighted mean prediction, and two scores that need no critic: the path
+length and the planned steps): the ROC AUC of the score against rollout failure (the probability that a failed
+rollout's plan scores higher than a successful rollout's plan, ties counted half) and Spearman's rank correlation
+of the score with each plan's success rate and tracking RMSE, each with a percentile bootstrap over plans
+(rollouts of one plan are correlated: whole plans are resampled).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy.stats import spearmanr
+
+from bench_critic.reports.common import fmt_interval, fmt_number, report_header, write_report
+from bench_critic.reports.latex import write_report_table
+from bench_critic.tracking.rundir import read_manifest
+from bench_critic.tracking.schemas import PLANS, ROLLOUTS, SCORES
+from bench_critic.tracking.tables import read_table
+
+BASELINES = {"path_length_mm": "path length (mm)", "planned_steps": "planned steps"}
+STATISTICS = ("sum_mm", "mean_mm", "weighted_mm")
+
+
+def roc_auc(scores: np.ndarray, failed: np.ndarray, weights: np.ndarray | None = None) -> float:
+    """P(score of a failure > score of a success) + 0.5 P(tie), over (weighted) pairs; NaN without both classes."""
+    scores, failed = np.asarray(scores, float), np.asarray(failed, bool)
+    w = np.ones(len(scores)) if weights is None else np.asarray(weights, float)
+    wf, ws = w * failed, w * ~failed
+    if wf.sum() == 0 or ws.sum() == 0:
+        return float("nan")
+    order = np.argsort(scores, kind="stable")
+    s, wf, ws = scores[order], wf[order], ws[order]
+    _, start, counts = np.unique(s, return_index=True, return_counts=True)
+    fail_g = np.add.reduceat(wf, start)
+    succ_g = np.add.reduceat(ws, start)
+    below = np.concatenate([[0.0], np.cumsum(succ_g)[:-1]])  # successes with a strictly lower score
+    return float((fail_g * (below + 0.5 * succ_g)).sum() / (wf.sum() * ws.sum()))
+
+
+def _plan_table(plans: pd.DataFrame, rollouts: pd.DataFrame, scores: pd.DataFrame) -> pd.DataFrame:
+    """One row per solved plan: its success count, rollouts, RMSE, baselines and every score (wide)."""
+    solved = plans[plans["status"] == "solved"].set_index("plan_id")
+    per = rollouts.groupby("plan_id").agg(successes=("success", "sum"), rollouts=("success", "size"),
+                                          rmse_mm=("rmse_mm", "mean"))
+    wide = scores.pivot_table(index="plan_id", columns="critic", values=list(STATISTICS))
+    wide.columns = [f"{critic}:{stat}" for stat, critic in wide.columns]
+    out = solved[list(BASELINES)].join(per, how="inner").join(wide, how="left")
+    out["success_rate"] = out["successes"] / out["rollouts"]
+    return out
+
+
+def _statistics(values: np.ndarray, n: np.ndarray, k: np.ndarray, rmse: np.ndarray) -> tuple[float, float, float]:
+    """(AUC against rollout failure, Spearman with the plans' success rates, Spearman with their RMSE) of plan
+    scores ``values`` with ``k`` successes in ``n`` rollouts each."""
+    # Rollout level, as weights: a plan's score counts once per failed and once per successful rollout.
+    auc = roc_auc(np.concatenate([values, values]), np.repeat([True, False], len(values)), np.concatenate([n - k, k]))
+    if len(values) < 3:
+        return auc, float("nan"), float("nan")
+    return auc, float(spearmanr(values, k / n).statistic), float(spearmanr(values, rmse).statistic)
+
+
+def ranking_table(plans: pd.DataFrame, rollouts: pd.DataFrame, scores: pd.DataFrame, resamples: int = 2000,
+                  seed: int = 0, level: float = 0.95) -> pd.DataFrame:
+    """One row per score: the three statistics with percentile intervals from a bootstrap over plans."""
+    table = _plan_table(plans, rollouts, scores)
+    if table.empty:
+        return pd.DataFrame(columns=["score", "plans", "auc_failure", "spearman_success_rate", "spearman_rmse"])
+    n, k = table["rollouts"].to_numpy(float), table["successes"].to_numpy(float)
+    rmse = table["rmse_mm"].to_numpy(float)
+    columns = list(BASELINES) + [c for c in table.columns if ":" in c]
+    rng = np.random.default_rng(seed)
+    picks = rng.integers(0, len(table), size=(resamples, len(table)))
+    alpha = 1 - level
+    names = ("auc_failure", "spearman_success_rate", "spearman_rmse")
+    rows = []
+    for col in columns:
+        values = table[col].to_numpy(float)
+        ok = np.isfinite(values)
+        est = _statistics(values[ok], n[ok], k[ok], rmse[ok])
+        row = {"score": BASELINES.get(col, col), "plans": int(ok.sum()), **dict(zip(names, est, strict=True))}
+        if ok.sum() > 2:
+            boot = np.array([_statistics(values[p][ok[p]], n[p][ok[p]], k[p][ok[p]], rmse[p][ok[p]]) for p in picks])
+            for j, name in enumerate(names):
+                lo, hi = np.nanquantile(boot[:, j], [alpha / 2, 1 - alpha / 2])
+                row[f"{name}_low"], row[f"{name}_high"] = float(lo), float(hi)
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def write_ranking_report(run_dir: str | Path) -> str:
+    run_dir = Path(run_dir)
+    manifest = read_manifest(run_dir)
+    plans = read_table(run_dir / PLANS.name, PLANS)
+    rollouts = read_table(run_dir / ROLLOUTS.name, ROLLOUTS)
+    scores = read_table(run_dir / SCORES.name, SCORES)
+    table = ranking_table(plans, rollouts, scores, seed=int(manifest["seed"]))
+    write_report_table(table, run_dir / "ranking")
+    solved = int((plans["status"] == "solved").sum())
+    rate = rollouts["success"].mean() if len(rollouts) else float("nan")
+    lines = report_header(manifest, "Plan ranking by critics", run_dir)
+    lines += [f"{solved} of {len(plans)} STANDARD plans solved, {len(rollouts)} rollouts, {100 * rate:.1f} % reached "
+              f"the goal. A score that ranks plans well has an AUC above 0.5 against rollout failure (a failed "
+              f"rollout's plan scored higher than a successful one's) and a negative Spearman with the plan's "
+              f"success rate; path length and planned steps are what a ranking needs no critic for.", "",
+              "| score | plans | AUC vs failure [95 %] | Spearman with success rate [95 %] "
+              "| Spearman with RMSE [95 %] |",
+              "|---|---|---|---|---|"]
+    for r in table.to_dict("records"):
+        cells = [f"{fmt_number(r[m], 2)} {fmt_interval(r.get(m + '_low', np.nan), r.get(m + '_high', np.nan), 2)}"
+                 for m in ("auc_failure", "spearman_success_rate", "spearman_rmse")]
+        lines.append(f"| {r['score']} | {r['plans']} | " + " | ".join(cells) + " |")
+    lines += ["", "Scores: `CRITIC:sum_mm` is the critic's predicted error summed over the plan's segments, `mean_mm` "
+              "its mean over segments (the paper's moving average at the plan's end), `weighted_mm` the mean "
+              "weighted by each segment's steps. Intervals: percentile bootstrap over plans (2,000 resamples)."]
+    return write_report(run_dir, lines)
+
