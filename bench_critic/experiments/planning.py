@@ -182,7 +182,7 @@ def run_cell(cell: Cell) -> dict[str, list[dict]]:
     ids = {"plan_id": cell.plan_id, "variant": cell.variant, "goal": cell.goal, "plan_seed": cell.seed}
     yard = np.full(len(plan.actions), np.nan)
     if any(v.critic == YARDSTICK for v in cfg.variants) and plan.solved:
-        scores = segment_scores(plan, CriticEdges(built_critic(setup, sc, cell.cache_root, YARDSTICK), n_h))
+        scores = segment_scores(plan, CriticEdges(None, built_critic(setup, sc, cell.cache_root, YARDSTICK), n_h))
         yard = np.repeat(scores, plan.segment_durations)
     stats = plan.stats.summary()
     plan_row = {**ids, "status": plan.status, "cost": plan.cost, "path_length_mm": plan.path_length_mm,
@@ -209,7 +209,7 @@ def run_cell(cell: Cell) -> dict[str, list[dict]]:
                        "critic": float("nan"), "outcome": r.outcome} for t, (x, y) in enumerate(r.positions)]
     scores = []
     for name in cell.score_with if plan.solved else ():
-        values = segment_scores(plan, CriticEdges(built_critic(setup, sc, cell.cache_root, name), n_h))
+        values = segment_scores(plan, CriticEdges(None, built_critic(setup, sc, cell.cache_root, name), n_h))
         scores.append({**ids, "critic": name, "sum_mm": float(values.sum()), "mean_mm": float(values.mean()),
                        "weighted_mm": float(np.average(values, weights=plan.segment_durations))})
     return {"plans": [plan_row], "rollouts": rollouts, "paths": paths, "scores": scores}

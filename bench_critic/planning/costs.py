@@ -114,7 +114,8 @@ class CriticEdges(_Base):
     needs_critic = True
     queries_per_edge = 1
 
-    def __init__(self, critic, n_history: int):
+    def __init__(self, config: CostConfig | None, critic, n_history: int):
+        self.config = config
         self.critic = critic
         self.n_history = n_history if critic.with_history else 0
 
@@ -125,6 +126,9 @@ class CriticEdges(_Base):
     def edge(self, states, actions, durations, histories, trajectories) -> np.ndarray:
         return self.predict(states, actions, durations, histories)
 
+    def heuristic(self, goal_distance) -> np.ndarray:
+        return _zero(goal_distance)
+
 
 @COSTS.register("moving_average", config=MovingAverageConfig)
 class MovingAverage(CriticEdges):
@@ -133,15 +137,9 @@ class MovingAverage(CriticEdges):
     name = "moving_average"
     monotone = False
 
-    def __init__(self, config: MovingAverageConfig | None, critic, n_history: int):
-        super().__init__(critic, n_history)
-
     def accumulate(self, parent_cost, edge_cost, parent: Branch, edge: Branch) -> np.ndarray:
         c = np.asarray(parent_cost, dtype=float)
         return c + (np.asarray(edge_cost) - c) / (np.asarray(parent.depth) + 1.0)
-
-    def heuristic(self, goal_distance) -> np.ndarray:
-        return _zero(goal_distance)
 
 
 @COSTS.register("duration_weighted", config=DurationWeightedConfig)
@@ -151,15 +149,9 @@ class DurationWeighted(CriticEdges):
     name = "duration_weighted"
     monotone = False
 
-    def __init__(self, config: DurationWeightedConfig | None, critic, n_history: int):
-        super().__init__(critic, n_history)
-
     def accumulate(self, parent_cost, edge_cost, parent: Branch, edge: Branch) -> np.ndarray:
         s0, s1 = np.asarray(parent.steps, dtype=float), np.asarray(edge.steps, dtype=float)
         return (np.asarray(parent_cost, dtype=float) * s0 + np.asarray(edge_cost) * s1) / (s0 + s1)
-
-    def heuristic(self, goal_distance) -> np.ndarray:
-        return _zero(goal_distance)
 
 
 @COSTS.register("accumulated", config=AccumulatedConfig)
@@ -169,14 +161,8 @@ class Accumulated(CriticEdges):
     name = "accumulated"
     monotone = True
 
-    def __init__(self, config: AccumulatedConfig | None, critic, n_history: int):
-        super().__init__(critic, n_history)
-
     def accumulate(self, parent_cost, edge_cost, parent: Branch, edge: Branch) -> np.ndarray:
         return np.asarray(parent_cost, dtype=float) + np.asarray(edge_cost)
-
-    def heuristic(self, goal_distance) -> np.ndarray:
-        return _zero(goal_distance)
 
 
 @COSTS.register("average_plus_length", config=AveragePlusLengthConfig)
@@ -188,7 +174,7 @@ class AveragePlusLength(CriticEdges):
     monotone = False
 
     def __init__(self, config: AveragePlusLengthConfig, critic, n_history: int):
-        super().__init__(critic, n_history)
+        super().__init__(config, critic, n_history)
         self.weight = config.weight_per_mm
 
     def accumulate(self, parent_cost, edge_cost, parent: Branch, edge: Branch) -> np.ndarray:
@@ -211,7 +197,7 @@ class RiskAwareLength(CriticEdges):
     queries_per_edge = 0  # the critic is asked once per candidate set (``inflation``), not per edge
 
     def __init__(self, config: RiskAwareLengthConfig, critic, n_history: int):
-        super().__init__(critic, n_history)
+        super().__init__(config, critic, n_history)
         self.kappa = config.kappa
 
     def inflation(self, states, actions, durations, histories) -> np.ndarray:
