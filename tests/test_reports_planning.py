@@ -403,3 +403,12 @@ def test_failure_columns_follow_the_rollout_outcomes():
     assert schemas.FAILURES == tuple(o for o in OUTCOMES if o != "success")
     counts = [c for c in summary.columns if c.startswith("n_") and c[2:] in OUTCOMES and c != "n_success"]
     assert counts == [f"n_{o}" for o in schemas.FAILURES]
+
+
+def test_a_non_negative_quantitys_interval_stops_at_zero_and_keeps_its_upper_end():
+    values = [0.02, 0.3]  # two seeds far apart: the t interval reaches far below zero
+    mean, lo, hi, n = mean_ci(values)
+    assert lo < 0
+    m0, lo0, hi0, n0 = mean_ci(values, lower=0.0)
+    assert (m0, hi0, n0) == (mean, hi, n) and lo0 == 0.0
+    assert mean_ci([1.0, 1.1, 0.9], lower=0.0)[1] == mean_ci([1.0, 1.1, 0.9])[1]  # unchanged when already above

@@ -18,6 +18,9 @@ from bench_critic.tracking.rundir import read_manifest  # noqa: E402
 from bench_critic.tracking.schemas import ACTION_CHANGES, CRITIC_MAP, CRITIC_SWEEP, MAP_DIRECTIONS  # noqa: E402
 from bench_critic.tracking.tables import read_table  # noqa: E402
 
+# Critic-sweep metrics that cannot be negative (errors): their intervals stop at 0.
+NON_NEGATIVE = ("mae_own_target", "mae_future", "mean_actual_future")
+
 
 def write_critic_sweep_report(run_dir: str | Path) -> str:
     """Fig. 3 (critic error vs its data) and the calibration table of every critic."""
@@ -29,7 +32,7 @@ def write_critic_sweep_report(run_dir: str | Path) -> str:
     table = table.drop(k_rows.index)
     rows = []
     for (critic, fraction, metric), g in table.groupby(["critic", "fraction", "metric"]):
-        mean, lo, hi, n = mean_ci(g["value"])
+        mean, lo, hi, n = mean_ci(g["value"], lower=0.0 if metric in NON_NEGATIVE else None)
         rows.append({"critic": critic, "fraction": fraction, "metric": metric, "n_seeds": n, "mean": mean,
                      "ci_low": lo, "ci_high": hi, "train_samples": int(g["train_samples"].median())})
     summary = pd.DataFrame(rows)
@@ -103,7 +106,7 @@ def changes_summary(table: pd.DataFrame) -> pd.DataFrame:
                                         ("both", "changes_total", "error_total_mm")):
         t = table.assign(changes_total=table["changes_future"] + table["changes_history"])
         for changes, g in t.groupby(count_col):
-            mean, lo, hi, n = mean_ci(g[err_col])
+            mean, lo, hi, n = mean_ci(g[err_col], lower=0.0)
             rows.append({"segment": segment, "changes": int(changes), "n": n, "mean_error_mm": mean,
                          "ci_low": lo, "ci_high": hi, "mean_steps": float(np.mean(g["steps"]))})
     return pd.DataFrame(rows)

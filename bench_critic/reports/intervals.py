@@ -13,14 +13,19 @@ def _too_few(v: np.ndarray) -> tuple[float, float, float, int] | None:
     return (float(v.mean()) if len(v) else float("nan")), float("nan"), float("nan"), len(v)
 
 
-def mean_ci(values, level: float = 0.95) -> tuple[float, float, float, int]:
-    """(mean, low, high, n) with a Student-t interval; the interval is NaN for n < 2."""
+def mean_ci(values, level: float = 0.95, lower: float | None = None) -> tuple[float, float, float, int]:
+    """(mean, low, high, n) with a Student-t interval; the interval is NaN for n < 2.
+
+    ``lower``: the quantity cannot fall below it (an error, a rate: 0). The interval is intersected with
+    [lower, inf): the true mean lies there anyway, so the coverage is kept, and no error interval reads negative.
+    """
     v = np.asarray([x for x in values if np.isfinite(x)], dtype=float)
     if (few := _too_few(v)) is not None:
         return few
     n, mean = len(v), float(v.mean())
     half = float(stats.t.ppf(0.5 + level / 2, n - 1) * v.std(ddof=1) / np.sqrt(n))
-    return mean, mean - half, mean + half, n
+    low = mean - half if lower is None else max(lower, mean - half)
+    return mean, low, mean + half, n
 
 
 def wilson_ci(successes: int, n: int, level: float = 0.95) -> tuple[float, float, float]:

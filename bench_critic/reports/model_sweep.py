@@ -23,7 +23,7 @@ def summarize(table: pd.DataFrame) -> pd.DataFrame:
     rows = []
     model = table[table["predictor"] == "model"]
     for (fraction, metric), g in model.groupby(["fraction", "metric"], sort=True):
-        mean, lo, hi, n = mean_ci(g["value"])
+        mean, lo, hi, n = mean_ci(g["value"], lower=0.0)  # errors, rates, an AUC: none below 0
         rows.append({"fraction": fraction, "metric": metric, "n_seeds": n, "mean": mean, "ci_low": lo,
                      "ci_high": hi, "episodes": int(g["episodes"].median()),
                      "transitions": int(g["transitions"].median())})
