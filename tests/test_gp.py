@@ -221,3 +221,37 @@ def test_input_scaler():
     np.testing.assert_allclose(z[:, 0].std(), 1.0)
     np.testing.assert_array_equal(s.std[1], 1.0)  # constant column: scale 1, not a division by zero
     np.testing.assert_array_equal(z[:, 1], 0.0)
+
+
+@pytest.mark.parametrize("dim", [7, 87])
+def test_neighbours_in_the_kernel_metric_equal_a_brute_force_search_in_that_metric(dim):
+    """metric="kernel": the K nearest in standardized inputs divided by the lengthscales (the points the kernel
+    weighs most) -- not the standardized-Euclidean ones once lengthscales differ between columns."""
+    x, e, _ = _data(3, 500, dim)
+    scaler = Standardizer.fit(x)
+    rng = np.random.default_rng(0)
+    hyper = GPHyper(rng.uniform(0.3, 30.0, dim), 1.0, 0.01, float(np.quantile(e, 0.9)))
+    k, q = 12, _queries(x, 4)
+    gp = LocalGP(x, e, k, hyper, scaler, metric="kernel")
+    ls = hyper.lengthscales
+    d2 = (((scaler.apply(x)[None] - scaler.apply(q)[:, None]) / ls) ** 2).sum(-1)
+    np.testing.assert_array_equal(gp.neighbours(q), np.argsort(d2, axis=1, kind="stable")[:, :k])
+    plain = LocalGP(x, e, k, hyper, scaler).neighbours(q)
+    assert (plain != gp.neighbours(q)).any()  # the metric matters here
+    # The prediction is the GP on those neighbours: the slow reference with them, query by query.
+    mean, _ = gp.predict(q[:5])
+    for j in range(5):
+        idx = gp.neighbours(q[j:j + 1])[0]
+        ref = reference_local_gp_predict(x[idx], e[idx], q[j], k, hyper, scaler)
+        assert mean[j] == pytest.approx(ref[0], abs=1e-4)
+
+
+def test_blockwise_lengthscales_give_each_block_an_equal_share_of_the_distance():
+    from bench_critic.critics.gp_model import blockwise_lengthscales
+
+    ls = blockwise_lengthscales([7, 80])
+    assert ls.shape == (87,)
+    # Standardized columns: each adds E[(a - b)^2] = 2 per column, divided by its lengthscale squared.
+    share = [2 * 7 / ls[0] ** 2, 2 * 80 / ls[-1] ** 2]
+    assert share[0] == pytest.approx(share[1]) and sum(share) == pytest.approx(2.0)
+    np.testing.assert_allclose(blockwise_lengthscales([87]), np.full(87, np.sqrt(87)))

@@ -148,7 +148,7 @@ def fixed_model(x: torch.Tensor, y: torch.Tensor, hyper: GPHyper) -> ExactGPMode
 
 def fit_hyperparameters(x: np.ndarray, e: np.ndarray, n_subsample: int, seed: int, iters: int = 100,
                         lr: float = 0.1, scaler: Standardizer | None = None,
-                        far_quantile: float = FAR_QUANTILE) -> GPHyper:
+                        far_quantile: float = FAR_QUANTILE, init_lengthscales: np.ndarray | None = None) -> GPHyper:
     """Fit ARD RBF hyperparameters by exact marginal likelihood on a seeded subsample.
 
     The model is ``ConstantMean + ScaleKernel(RBFKernel(ard_num_dims=D))`` on normalized inputs, trained with
@@ -162,6 +162,8 @@ def fit_hyperparameters(x: np.ndarray, e: np.ndarray, n_subsample: int, seed: in
       a fixed Adam schedule (``lr``, ``iters``) behaves the same whether errors are in mm or m.
     * Lengthscales start at sqrt(D), the typical distance between normalized points: gpytorch's default
       (0.69) makes every pair of points uncorrelated in 87-D, where the lengthscale gradient vanishes.
+      ``init_lengthscales`` replaces that start (:func:`blockwise_lengthscales`: each input block weighs the
+      same in the initial distance).
     * Cholesky is forced for every solve (``max_cholesky_size``): exact MLL gradients and no random probe
       vectors, so the result is deterministic and not a stochastic estimate.
     * ``mean_far`` is the ``far_quantile`` quantile of *all* training errors, not the fitted constant mean;
@@ -180,12 +182,22 @@ def fit_hyperparameters(x: np.ndarray, e: np.ndarray, n_subsample: int, seed: in
     Returns:
         The fitted hyperparameters, in target units, for inputs normalized by ``scaler``.
     """
-    hyper, _, _ = fit_on_subsample(x, e, n_subsample, seed, iters, lr, scaler, far_quantile)
+    hyper, _, _ = fit_on_subsample(x, e, n_subsample, seed, iters, lr, scaler, far_quantile, init_lengthscales)
     return hyper
 
 
+def blockwise_lengthscales(blocks: list[int]) -> np.ndarray:
+    """Initial lengthscales under which each block of standardized columns adds the same expected squared
+    distance: sqrt(B x D_b) for block b of D_b columns (B blocks). One block gives the uniform sqrt(D).
+
+    H-CRITIC's 87 columns are (x, u, n) and 80 past actions: uniform lengthscales let the history carry
+    80/87 of every distance, so its nearest neighbours barely agree in position; block-wise they share it."""
+    return np.concatenate([np.full(d, np.sqrt(len(blocks) * d)) for d in blocks])
+
+
 def fit_on_subsample(x: np.ndarray, e: np.ndarray, n_subsample: int, seed: int, iters: int, lr: float,
-         scaler: Standardizer | None, far_quantile: float) -> tuple[GPHyper, Standardizer, np.ndarray]:
+                     scaler: Standardizer | None, far_quantile: float,
+                     init_lengthscales: np.ndarray | None = None) -> tuple[GPHyper, Standardizer, np.ndarray]:
     """:func:`fit_hyperparameters`, also returning the scaler and the subsample's row indices."""
     x = as_matrix(x, "x")
     e = as_targets(e, len(x))
@@ -208,7 +220,10 @@ def fit_on_subsample(x: np.ndarray, e: np.ndarray, n_subsample: int, seed: int, 
         torch.manual_seed(seed)
         likelihood = gpytorch.likelihoods.GaussianLikelihood()
         model = ExactGPModel(xs, ys, likelihood).double()
-        model.covar_module.base_kernel.lengthscale = torch.full((1, dim), math.sqrt(dim), dtype=torch.float64)
+        init = np.full(dim, math.sqrt(dim)) if init_lengthscales is None else np.asarray(init_lengthscales, float)
+        if init.shape != (dim,) or not np.all(init > 0):
+            raise ValueError(f"init_lengthscales must be {dim} positive values, got shape {init.shape}")
+        model.covar_module.base_kernel.lengthscale = torch.from_numpy(init.copy()).reshape(1, dim)
         model.covar_module.outputscale = torch.tensor(1.0, dtype=torch.float64)
         likelihood.noise = torch.tensor([0.1], dtype=torch.float64)
         model.train()

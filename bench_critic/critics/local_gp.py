@@ -7,6 +7,8 @@ training samples of every query.
 
 from __future__ import annotations
 
+from typing import Literal
+
 import gpytorch
 import numpy as np
 import torch
@@ -18,13 +20,16 @@ from bench_critic.critics.gp_model import (
     as_matrix,
     as_targets,
     batched_cholesky,
+    blockwise_lengthscales,
     check_queries,
     fit_hyperparameters,
     fixed_model,
 )
 from bench_critic.critics.neighbours import NearestNeighbours, NeighbourIndex
-from bench_critic.critics.registry import CRITICS, CriticContext
+from bench_critic.critics.registry import CRITICS, CriticContext, CriticOptions
 from bench_critic.standardize import Standardizer
+
+Metric = Literal["standardized", "kernel"]
 
 
 class LocalGP:
@@ -44,7 +49,7 @@ class LocalGP:
     """
 
     def __init__(self, x_train: np.ndarray, e_train: np.ndarray, k: int, hyper: GPHyper, scaler: Standardizer,
-                 neighbour_index: NeighbourIndex = "auto"):
+                 neighbour_index: NeighbourIndex = "auto", metric: Metric = "standardized"):
         """Index the training data.
 
         Args:
@@ -55,6 +60,9 @@ class LocalGP:
             scaler: Input normalization, shared by the neighbour search and the kernel.
             neighbour_index: ``"kdtree"`` (scipy cKDTree), ``"brute"`` (chunked torch matmul + topk), or
                 ``"auto"``: the k-d tree when D <= KDTREE_MAX_DIM, brute force otherwise.
+            metric: where the neighbours are nearest: ``"standardized"`` inputs (the paper's Euclidean
+                distance), or ``"kernel"``: the standardized inputs divided by the fitted lengthscales -- the
+                K points the kernel itself weighs most.
         """
         x = as_matrix(x_train, "x_train")
         e = as_targets(e_train, len(x))
@@ -65,11 +73,14 @@ class LocalGP:
         self.hyper = hyper
         self.scaler = scaler
         self.dim = dim
+        if metric not in ("standardized", "kernel"):
+            raise ValueError(f"metric must be 'standardized' or 'kernel', got {metric!r}")
+        self.metric = metric
         self._xn = torch.from_numpy(np.ascontiguousarray(scaler.apply(x)))
-        self.index = NearestNeighbours(self._xn, k, neighbour_index)
         # The kernel only ever sees x / lengthscale: divide once here instead of per query.
         self._ls = torch.from_numpy(hyper.lengthscales.copy())
         self._xs = self._xn / self._ls
+        self.index = NearestNeighbours(self._xn if metric == "standardized" else self._xs, k, neighbour_index)
         self._e = torch.from_numpy(e)
 
     @property
@@ -87,7 +98,10 @@ class LocalGP:
             (B, K) int64 training-row indices, nearest first.
         """
         qn = self.scaler.apply(check_queries(queries, self.dim))
-        return self.index.search(qn).numpy()
+        return self._search(qn).numpy()
+
+    def _search(self, qn: np.ndarray) -> torch.Tensor:
+        return self.index.search(qn if self.metric == "standardized" else qn / self.hyper.lengthscales)
 
     @property
     def neighbour_index(self) -> str:
@@ -113,7 +127,7 @@ class LocalGP:
             ValueError: a query of the wrong dimension, or with NaN/inf.
         """
         qn = self.scaler.apply(check_queries(queries, self.dim))
-        idx = self.index.search(qn)
+        idx = self._search(qn)
         qs = torch.from_numpy(qn) / self._ls
         means, variances = [], []
         with torch.no_grad():
@@ -183,20 +197,55 @@ def reference_local_gp_predict(x_train: np.ndarray, e_train: np.ndarray, query: 
         return float(post.mean[0]), float(post.variance[0])
 
 
-def build_local(ctx: CriticContext, with_history: bool) -> GPCritic:
+class LocalGPOptions(CriticOptions):
+    """The local-GP critics' repairs, each an option (issue #11; the defaults are the paper's choices):
+
+    * ``neighbours``: ``standardized`` (the paper's Euclidean distance on z-scored inputs) or ``kernel`` (the
+      distance the fitted ARD kernel uses: in 87-D the history block otherwise decides who the neighbours are);
+    * ``init``: the lengthscales' start, ``uniform`` sqrt(D) or ``blockwise`` ((x, u, n) and history weighing
+      the same; :func:`~bench_critic.critics.gp_model.blockwise_lengthscales`);
+    * ``target``: H-CRITIC's, ``paper`` (future + history error, Algorithm 1) or ``future`` (the error a
+      planner's edge is about; CRITIC's target always).
+    """
+
+    neighbours: Literal["standardized", "kernel"] = "standardized"
+    init: Literal["uniform", "blockwise"] = "uniform"
+    target: Literal["paper", "future"] = "paper"
+
+
+class RepairedOptions(LocalGPOptions):
+    """H-CRITIC-R: the H-CRITIC with every repair on."""
+
+    neighbours: Literal["standardized", "kernel"] = "kernel"
+    init: Literal["uniform", "blockwise"] = "blockwise"
+    target: Literal["paper", "future"] = "future"
+
+
+def build_local(ctx: CriticContext, with_history: bool, options: LocalGPOptions | None = None) -> GPCritic:
     """A local GP critic on the context's samples, with or without the history input."""
+    options = options or LocalGPOptions(name="CRITIC")
     x = ctx.samples.queries(with_history)
-    e = ctx.samples.targets(with_history)
+    e = ctx.samples.targets(with_history) if options.target == "paper" else ctx.samples.error_future
     scaler = Standardizer.fit(x)
-    hyper = fit_hyperparameters(x, e, ctx.config.hyper_subsample, ctx.seed, scaler=scaler)
-    return GPCritic(LocalGP(x, e, ctx.config.k, hyper, scaler), with_history)
+    state_block = x.shape[1] - 2 * ctx.samples.history.shape[1] if with_history else x.shape[1]
+    blocks = [state_block, x.shape[1] - state_block] if with_history else [x.shape[1]]
+    init = blockwise_lengthscales(blocks) if options.init == "blockwise" else None
+    hyper = fit_hyperparameters(x, e, ctx.config.hyper_subsample, ctx.seed, scaler=scaler, init_lengthscales=init)
+    return GPCritic(LocalGP(x, e, ctx.config.k, hyper, scaler, metric=options.neighbours), with_history)
 
 
-@CRITICS.register("CRITIC", summary="local GP on (x, u, n) (the paper's CRITIC)")
-def build_critic(ctx: CriticContext, options=None) -> GPCritic:
-    return build_local(ctx, with_history=False)
+@CRITICS.register("CRITIC", config=LocalGPOptions, summary="local GP on (x, u, n) (the paper's CRITIC)")
+def build_critic(ctx: CriticContext, options: LocalGPOptions) -> GPCritic:
+    return build_local(ctx, False, options)
 
 
-@CRITICS.register("H-CRITIC", summary="local GP on (x, u, n) and the n_h past actions (the paper's H-CRITIC)")
-def build_h_critic(ctx: CriticContext, options=None) -> GPCritic:
-    return build_local(ctx, with_history=True)
+@CRITICS.register("H-CRITIC", config=LocalGPOptions,
+                  summary="local GP on (x, u, n) and the n_h past actions (the paper's H-CRITIC)")
+def build_h_critic(ctx: CriticContext, options: LocalGPOptions) -> GPCritic:
+    return build_local(ctx, True, options)
+
+
+@CRITICS.register("H-CRITIC-R", config=RepairedOptions,
+                  summary="the H-CRITIC repaired: neighbours in the kernel's metric, block-wise start, future target")
+def build_h_critic_repaired(ctx: CriticContext, options: RepairedOptions) -> GPCritic:
+    return build_local(ctx, True, options)
