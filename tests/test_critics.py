@@ -110,14 +110,15 @@ def test_critic_sweep_quick_end_to_end(tmp_path):
                        "--no-progress", "--cache-dir", "cache", "--out", "run", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     table = read_table(tmp_path / "run" / "critic_sweep")
-    # 2 fractions x 2 seeds x 3 study critics + the 2 baselines in the calibration cell, 6 metrics each,
-    # and the K sweep of the two local-GP critics (3 metrics per K)
+    # 2 fractions x 2 seeds x 3 study critics + the other registered critics in the calibration cell, 6 metrics
+    # each, and the K sweep of the local-GP critics (3 metrics per K)
     ks = len(json.loads((tmp_path / "run" / "manifest.json").read_text())["resolved"]["critic_sweep"]["k_values"])
-    assert len(table) == (2 * 2 * 3 + 2) * 6 + 2 * ks * 3
+    local = [e.name for e in CRITICS.entries() if e.module == "bench_critic.critics.local_gp"]
+    assert len(table) == (2 * 2 * 3 + len(CRITICS.names()) - 3) * 6 + len(local) * ks * 3
     assert not table["value"].isna().any()
     assert "| H-CRITIC | 3 |" in (tmp_path / "run" / "report.md").read_text()
     calibration = read_table(tmp_path / "run" / "calibration")
-    assert list(calibration["critic"]) == ["CRITIC", "H-CRITIC", "EXACT-GP", "ENSEMBLE", "MC-DROPOUT"]
+    assert list(calibration["critic"]) == list(CRITICS.names())  # every registered critic, in registration order
     manifest = json.loads((tmp_path / "run" / "manifest.json").read_text())
     assert manifest["status"] == "complete" and manifest["critic_samples"] == {"train": 1500, "test": 375}
     assert (tmp_path / "run" / "fig3.png").read_bytes()[:4] == b"\x89PNG"
