@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.stats import spearmanr
 
-from bench_critic.critics.algorithm1 import generate
+from bench_critic.critics.algorithm1 import TARGETS, generate
 from bench_critic.critics.config import CriticsConfig
 from bench_critic.critics.registry import CRITICS, Critic, CriticContext, make_critic
 from bench_critic.models.config import ModelsConfig
@@ -51,7 +51,7 @@ def test_every_registered_critic_keeps_its_contract(name, full_context, split_sa
     """Built by its name, it answers a batch of its own query layout with one finite prediction per query, the
     same twice, and ranks the model's held-out future error better than chance."""
     critic = make_critic(name, full_context)
-    assert isinstance(critic, Critic)
+    assert isinstance(critic, Critic) and critic.target in TARGETS
     test = split_samples[1]
     queries = test.queries(critic.with_history)
     assert queries.shape[1] == (87 if critic.with_history else 7)

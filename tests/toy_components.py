@@ -23,6 +23,7 @@ class StepCountCritic:
     """Predicts an error proportional to the number of steps an action is held (and nothing else)."""
 
     with_history = False
+    target = "future"
 
     def __init__(self, mm_per_step: float):
         self.mm_per_step = mm_per_step

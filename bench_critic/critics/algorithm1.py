@@ -30,6 +30,10 @@ import numpy as np
 from bench_critic.data.store import Dataset
 from bench_critic.models.evaluate import regular_transitions
 
+# What a critic predicts: the model's error over the next n steps, or (Algorithm 1's H-CRITIC target) that plus
+# its error over the n_h steps that led to the query's state.
+TARGETS = ("future", "future+history")
+
 
 @dataclass(frozen=True)
 class CriticSamples:
@@ -55,7 +59,15 @@ class CriticSamples:
 
     def targets(self, with_history: bool) -> np.ndarray:
         """CRITIC: the future error; H-CRITIC: future + history error (the paper's Algorithm 1)."""
-        return self.error_future + self.error_history if with_history else self.error_future
+        return self.target("future+history" if with_history else "future")
+
+    def target(self, kind: str) -> np.ndarray:
+        """The error a critic is fitted to and scored against: one of :data:`TARGETS`."""
+        if kind == "future":
+            return self.error_future
+        if kind == "future+history":
+            return self.error_future + self.error_history
+        raise ValueError(f"unknown critic target {kind!r}; expected one of {', '.join(TARGETS)}")
 
     def subset(self, idx) -> CriticSamples:
         return CriticSamples(**{k: v[idx] for k, v in self.__dict__.items()})

@@ -37,6 +37,7 @@ class EnsembleSpread:
     """ENSEMBLE: disagreement of the bootstrapped members over the n-step rollout."""
 
     with_history = False
+    target = "future"
 
     def __init__(self, ensemble: TransitionModel):
         if ensemble.members < 2:
@@ -51,6 +52,7 @@ class MCDropoutSpread:
     """MC-DROPOUT: spread of ``passes`` rollouts with dropout on (seeded)."""
 
     with_history = False
+    target = "future"
 
     def __init__(self, model: TransitionModel, passes: int, seed: int):
         self.model, self.passes, self.seed = model, passes, seed

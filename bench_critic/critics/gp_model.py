@@ -272,9 +272,10 @@ class GPCritic:
     """A GP (local or exact) as a critic: ``predict`` returns its posterior mean error; ``with_history`` says
     whether its queries carry the n_h past actions (H-CRITIC, EXACT-GP) or not (CRITIC)."""
 
-    def __init__(self, gp, with_history: bool):
+    def __init__(self, gp, with_history: bool, target: str | None = None):
         self.gp = gp
         self.with_history = with_history
+        self.target = target or ("future+history" if with_history else "future")
 
     def predict(self, queries) -> np.ndarray:
         return self.gp.predict(queries)[0]

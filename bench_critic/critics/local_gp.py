@@ -225,13 +225,14 @@ def build_local(ctx: CriticContext, with_history: bool, options: LocalGPOptions 
     """A local GP critic on the context's samples, with or without the history input."""
     options = options or LocalGPOptions(name="CRITIC")
     x = ctx.samples.queries(with_history)
-    e = ctx.samples.targets(with_history) if options.target == "paper" else ctx.samples.error_future
+    target = "future+history" if with_history and options.target == "paper" else "future"
+    e = ctx.samples.target(target)
     scaler = Standardizer.fit(x)
     state_block = x.shape[1] - 2 * ctx.samples.history.shape[1] if with_history else x.shape[1]
     blocks = [state_block, x.shape[1] - state_block] if with_history else [x.shape[1]]
     init = blockwise_lengthscales(blocks) if options.init == "blockwise" else None
     hyper = fit_hyperparameters(x, e, ctx.config.hyper_subsample, ctx.seed, scaler=scaler, init_lengthscales=init)
-    return GPCritic(LocalGP(x, e, ctx.config.k, hyper, scaler, metric=options.neighbours), with_history)
+    return GPCritic(LocalGP(x, e, ctx.config.k, hyper, scaler, metric=options.neighbours), with_history, target)
 
 
 @CRITICS.register("CRITIC", config=LocalGPOptions, summary="local GP on (x, u, n) (the paper's CRITIC)")

@@ -37,6 +37,7 @@ class Critic(Protocol):
     """Predicts the model's rollout error (mm) for each query row."""
 
     with_history: bool  # whether its queries carry the n_h past actions
+    target: str  # what it predicts and is scored against: "future" or "future+history" (algorithm1.TARGETS)
 
     def predict(self, queries: np.ndarray) -> np.ndarray: ...
 

@@ -48,7 +48,7 @@ def run(sc: Scenario, run_dir: RunDir, cache_root: str | Path, executor: Executo
     with run_dir.stage("predict"):
         predicted = critic.predict(test.queries(critic.with_history))
     table = pd.DataFrame({"direction": direction_of(test.action), "x_mm": test.state[:, 0], "y_mm": test.state[:, 1],
-                          "steps": test.steps, "actual_error_mm": test.targets(critic.with_history),
+                          "steps": test.steps, "actual_error_mm": test.target(critic.target),
                           "predicted_error_mm": predicted})
     table = CRITIC_MAP.check(table, "critic_map")
     write_table(table, run_dir.path / CRITIC_MAP.name, csv=False)

@@ -42,7 +42,7 @@ class Cell:
 def score(critic, test) -> list[tuple[str, float]]:
     """Errors and rank agreement of a critic's predictions on held-out samples."""
     predicted = critic.predict(test.queries(critic.with_history))
-    own = test.targets(critic.with_history)
+    own = test.target(critic.target)
     future = test.error_future
     return [("mae_own_target", float(np.mean(np.abs(predicted - own)))),
             ("mae_future", float(np.mean(np.abs(predicted - future)))),
@@ -72,13 +72,13 @@ def run_cell(cell: Cell) -> list[tuple]:
 
 def _k_sweep(name: str, critic, train, test, cell: Cell) -> list[tuple]:
     """The same local GP (same hyperparameters) with each K of the study."""
-    x, e = train.queries(critic.with_history), train.targets(critic.with_history)
+    x, e = train.queries(critic.with_history), train.target(critic.target)
     rows = []
     for k in cell.scenario.critic_sweep.k_values:
         if k > len(x):
             continue
-        gp = LocalGP(x, e, k, critic.gp.hyper, critic.gp.scaler)
-        for metric, value in score(GPCritic(gp, critic.with_history), test):
+        gp = LocalGP(x, e, k, critic.gp.hyper, critic.gp.scaler, metric=critic.gp.metric)
+        for metric, value in score(GPCritic(gp, critic.with_history, critic.target), test):
             if metric in ("mae_own_target", "spearman_own_target", "spearman_future"):
                 rows.append((name, cell.fraction, cell.seed, len(x), f"k{k}:{metric}", value))
     return rows
