@@ -53,9 +53,9 @@ def write_critic_sweep_report(run_dir: str | Path) -> str:
     cal = calib.pivot_table(index="critic", columns="metric", values="value").reindex(study["calibration"])
     write_report_table(cal.reset_index(), run_dir / "calibration")
     lines = report_header(manifest, "Critic data-size study and calibration", run_dir)
-    lines += ["Fig. 3: each critic's mean absolute error against its own target (CRITIC: the future rollout "
-              "error; H-CRITIC and EXACT-GP: future + history error) on samples of held-out H_critic "
-              "episodes, mean and 95 % t interval over seeds.", "",
+    lines += ["Fig. 3: each critic's mean absolute error against its own target (the error it is fitted to: the "
+              "future rollout error, or future + history error for the paper's H-CRITIC and EXACT-GP) on samples "
+              "of held-out H_critic episodes, mean and 95 % t interval over seeds.", "",
               "| % of critic episodes | samples | " + " | ".join(study["critics"]) + " |",
               "| --- | --- | " + " | ".join("---" for _ in study["critics"]) + " |"]
     for fraction, g in summary[summary["metric"] == "mae_own_target"].groupby("fraction"):
