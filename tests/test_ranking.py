@@ -6,7 +6,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from bench_critic.reports.ranking import ranking_table, roc_auc
+from bench_critic.models.classifier import roc_auc
+from bench_critic.reports.ranking import ranking_table
 
 
 def brute_auc(scores, failed, weights):

@@ -74,6 +74,7 @@ def test_plugin_components_validate_in_a_scenario_with_their_settings(toy_plugin
     ({"critics": {"options": {"TOY": {"mm_per_step": -1.0}}}}, "mm_per_step"),
     ({"critics": {"options": {"TOY": {"mm_per_stp": 1.0}}}}, "mm_per_stp"),
     ({"critics": {"options": {"NOPE": {}}}}, "unknown critic 'NOPE'; expected one of CRITIC, H-CRITIC"),
+    ({"critics": {"options": {"TOY": "fast"}}}, "options.TOY: expected a mapping of the critic's settings"),
     ({"planning": {"variants": ["STANDARD", {"name": "S2", "cost": {"name": "toy_steps", "wieght": 2}}]}},
      "wieght"),
     ({"planning": {"variants": ["STANDARD", {"name": "S3", "cost": {"name": "toy_steps"}, "critic": "TOY"}]}},

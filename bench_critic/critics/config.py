@@ -37,8 +37,15 @@ class CriticsConfig(Strict):
     def _options(cls, v: object) -> object:
         if not isinstance(v, dict):
             return v
-        return {name: CRITICS.validate_config({**(o or {}), "name": name} if isinstance(o, dict) or o is None
-                                              else o) for name, o in v.items()}
+
+        def one(name: str, o: object) -> object:
+            if isinstance(o, CriticOptions):
+                return o
+            if o is not None and not isinstance(o, dict):
+                raise ValueError(f"options.{name}: expected a mapping of the critic's settings, got {o!r}")
+            return CRITICS.validate_config({**(o or {}), "name": name})  # the key names the critic
+
+        return {name: one(name, o) for name, o in v.items()}
 
     @model_validator(mode="after")
     def _ordered(self) -> CriticsConfig:

@@ -78,5 +78,5 @@ def make_critic(name: str, ctx: CriticContext) -> Critic:
     critic = entry.obj(ctx, options)
     if not isinstance(critic, Critic):
         raise TypeError(f"critic {name!r} ({entry.module}): its builder returned {type(critic).__name__}, which has "
-                        f"no predict(queries) and with_history")
+                        f"not predict(queries), with_history and target")
     return critic

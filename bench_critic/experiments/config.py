@@ -10,6 +10,11 @@ from bench_critic.config_base import PositiveFloat, Strict
 from bench_critic.critics.registry import CRITICS
 
 
+def every_critic() -> list[str]:
+    """Every registered critic, in registration order (the default of the studies' critic lists)."""
+    return list(CRITICS.names())
+
+
 class ModelSweepConfig(Strict):
     """The data-size study (paper Fig. 2a): train on fractions of H_model, evaluate on H_critic."""
 
@@ -32,9 +37,9 @@ class CriticSweepConfig(Strict):
     fractions: list[Annotated[float, Field(gt=0, le=1)]] = [0.05, 0.1, 0.2, 0.4, 0.6, 0.8, 1.0]
     seeds: Annotated[int, Field(ge=1)] = 3
     # Registered critics (bench-critic list); both default to every one.
-    critics: list[str] = Field(default_factory=lambda: list(CRITICS.names()))
+    critics: list[str] = Field(default_factory=every_critic)
     # The calibration table covers these (at the full fraction, first seed).
-    calibration: list[str] = Field(default_factory=lambda: list(CRITICS.names()))
+    calibration: list[str] = Field(default_factory=every_critic)
     # Neighbour counts K tried for the local-GP critics in that cell (the authors tried 100, 5, 2, 3).
     k_values: list[Annotated[int, Field(ge=2)]] = [3, 5, 10, 20, 50, 100]
 
@@ -66,7 +71,7 @@ class RankingConfig(Strict):
     """The plan-ranking study: the planning section's plans (usually STANDARD's), each scored by these critics
     along its segments before its rollouts say how good it was."""
 
-    critics: list[str] = Field(default_factory=lambda: list(CRITICS.names()))
+    critics: list[str] = Field(default_factory=every_critic)
 
     @field_validator("critics")
     @classmethod

@@ -84,13 +84,16 @@ def fit_classifier(train_xy: tuple[np.ndarray, np.ndarray, np.ndarray], val_xy: 
     return FailureClassifier(fold(res.net, x_std, None), config, state_dim=train_xy[0].shape[1]), res
 
 
-def roc_auc(scores: np.ndarray, labels: np.ndarray) -> float:
-    """Area under the ROC curve (the Mann-Whitney statistic, ties counted half)."""
+def roc_auc(scores: np.ndarray, labels: np.ndarray, weights: np.ndarray | None = None) -> float:
+    """Area under the ROC curve: P(score of a positive > score of a negative) + 0.5 P(tie) over (``weights``-
+    weighted) pairs -- the Mann-Whitney statistic; NaN without both classes."""
     scores, labels = np.asarray(scores, float), np.asarray(labels, bool)
-    n_pos, n_neg = labels.sum(), (~labels).sum()
-    if n_pos == 0 or n_neg == 0:
+    w = np.ones(len(scores)) if weights is None else np.asarray(weights, float)
+    pos, neg = w * labels, w * ~labels
+    if pos.sum() == 0 or neg.sum() == 0:
         return float("nan")
-    from scipy.stats import rankdata
-
-    ranks = rankdata(scores)
-    return float((ranks[labels].sum() - n_pos * (n_pos + 1) / 2) / (n_pos * n_neg))
+    order = np.argsort(scores, kind="stable")
+    _, start = np.unique(scores[order], return_index=True)  # groups of tied scores, ascending
+    pos_g, neg_g = np.add.reduceat(pos[order], start), np.add.reduceat(neg[order], start)
+    below = np.concatenate([[0.0], np.cumsum(neg_g)[:-1]])  # negatives with a strictly lower score
+    return float((pos_g * (below + 0.5 * neg_g)).sum() / (pos.sum() * neg.sum()))

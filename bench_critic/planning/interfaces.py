@@ -96,15 +96,22 @@ PLANNERS: Registry[PlannerClass] = Registry("planner", builtins=("bench_critic.p
 DEFAULT_PLANNER = "tree"
 
 
+def critic_mismatch(cost: str, has_critic: bool) -> str | None:
+    """Why the registered cost ``cost`` cannot be built with (or without) a critic; None when it can."""
+    needs = COSTS.get(cost).needs_critic
+    if needs and not has_critic:
+        return f"the {cost!r} cost needs a critic"
+    if not needs and has_critic:
+        return f"the {cost!r} cost takes no critic"
+    return None
+
+
 def make_cost(config: CostConfig | str | dict, critic: Any = None, n_history: int = 0) -> Cost:
     """The registered cost ``config`` names (a name, a mapping or a validated config), on ``critic``."""
     config = COSTS.validate_config(config)
-    cls = COSTS.get(config.name)
-    if cls.needs_critic and critic is None:
-        raise ValueError(f"the {config.name!r} cost needs a critic")
-    if not cls.needs_critic and critic is not None:
-        raise ValueError(f"the {config.name!r} cost takes no critic")
-    return cls(config, critic, n_history)
+    if (why := critic_mismatch(config.name, critic is not None)) is not None:
+        raise ValueError(why)
+    return COSTS.get(config.name)(config, critic, n_history)
 
 
 def make_planner(config: PlannerConfig | str | dict, problem: Any, dynamics: Any, cost: Cost,

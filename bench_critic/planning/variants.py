@@ -20,7 +20,7 @@ from pydantic import Field, SerializeAsAny, model_serializer, model_validator
 
 from bench_critic.config_base import Strict
 from bench_critic.critics.registry import CRITICS
-from bench_critic.planning.interfaces import COSTS, CostConfig
+from bench_critic.planning.interfaces import COSTS, CostConfig, critic_mismatch
 
 STANDARD = "STANDARD"  # the baseline every report compares with
 _SHORT_COSTS = {"baseline": "path_length", "critic": "moving_average"}
@@ -52,11 +52,8 @@ class VariantSpec(Strict):
 
     @model_validator(mode="after")
     def _critic_fits_cost(self) -> VariantSpec:
-        needs = COSTS.get(self.cost.name).needs_critic
-        if needs and self.critic is None:
-            raise ValueError(f"variant {self.name!r}: the {self.cost.name!r} cost needs a critic")
-        if not needs and self.critic is not None:
-            raise ValueError(f"variant {self.name!r}: the {self.cost.name!r} cost takes no critic")
+        if (why := critic_mismatch(self.cost.name, self.critic is not None)) is not None:
+            raise ValueError(f"variant {self.name!r}: {why}")
         if self.critic is not None:
             CRITICS.check(self.critic)
         return self

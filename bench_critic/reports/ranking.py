@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 from scipy.stats import spearmanr
 
+from bench_critic.models.classifier import roc_auc
 from bench_critic.reports.common import fmt_interval, fmt_number, report_header, write_report
 from bench_critic.reports.latex import write_report_table
 from bench_critic.tracking.rundir import read_manifest
@@ -25,22 +26,6 @@ from bench_critic.tracking.tables import read_table
 
 BASELINES = {"path_length_mm": "path length (mm)", "planned_steps": "planned steps"}
 STATISTICS = ("sum_mm", "mean_mm", "weighted_mm")
-
-
-def roc_auc(scores: np.ndarray, failed: np.ndarray, weights: np.ndarray | None = None) -> float:
-    """P(score of a failure > score of a success) + 0.5 P(tie), over (weighted) pairs; NaN without both classes."""
-    scores, failed = np.asarray(scores, float), np.asarray(failed, bool)
-    w = np.ones(len(scores)) if weights is None else np.asarray(weights, float)
-    wf, ws = w * failed, w * ~failed
-    if wf.sum() == 0 or ws.sum() == 0:
-        return float("nan")
-    order = np.argsort(scores, kind="stable")
-    s, wf, ws = scores[order], wf[order], ws[order]
-    _, start, counts = np.unique(s, return_index=True, return_counts=True)
-    fail_g = np.add.reduceat(wf, start)
-    succ_g = np.add.reduceat(ws, start)
-    below = np.concatenate([[0.0], np.cumsum(succ_g)[:-1]])  # successes with a strictly lower score
-    return float((fail_g * (below + 0.5 * succ_g)).sum() / (wf.sum() * ws.sum()))
 
 
 def _plan_table(plans: pd.DataFrame, rollouts: pd.DataFrame, scores: pd.DataFrame) -> pd.DataFrame:
