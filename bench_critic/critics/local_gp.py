@@ -221,9 +221,8 @@ class RepairedOptions(LocalGPOptions):
     target: Literal["paper", "future"] = "future"
 
 
-def build_local(ctx: CriticContext, with_history: bool, options: LocalGPOptions | None = None) -> GPCritic:
-    """A local GP critic on the context's samples, with or without the history input."""
-    options = options or LocalGPOptions(name="CRITIC")
+def build_local(ctx: CriticContext, with_history: bool, options: LocalGPOptions) -> GPCritic:
+    """A local GP critic on the context's samples, with or without the history input, with ``options``' repairs."""
     x = ctx.samples.queries(with_history)
     target = "future+history" if with_history and options.target == "paper" else "future"
     e = ctx.samples.target(target)
