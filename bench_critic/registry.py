@@ -65,7 +65,8 @@ def load_plugins() -> list[str]:
 
 @dataclass
 class Registry(Generic[T]):
-    """Components of one kind by name, in registration order (built-ins first)."""
+    """Components of one kind by name: the built-ins in the order of ``builtins`` (however the modules happened to
+    be imported), each module's in its registration order, then everything else as registered."""
 
     noun: str
     builtins: tuple[str, ...] = ()
@@ -118,12 +119,12 @@ class Registry(Generic[T]):
         return self.entry(name).obj
 
     def names(self) -> tuple[str, ...]:
-        self._load()
-        return tuple(self._entries)
+        return tuple(e.name for e in self.entries())
 
     def entries(self) -> list[Entry[T]]:
         self._load()
-        return list(self._entries.values())
+        rank = {m: i for i, m in enumerate(self.builtins)}
+        return sorted(self._entries.values(), key=lambda e: rank.get(e.module, len(rank)))  # stable: keeps order
 
     def __contains__(self, name: object) -> bool:
         self._load()

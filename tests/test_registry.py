@@ -3,6 +3,8 @@ validate in a scenario, and plan end to end; registry errors name what is regist
 
 from __future__ import annotations
 
+import sys
+import types
 from pathlib import Path
 
 import numpy as np
@@ -159,3 +161,21 @@ class _ConstantCritic:
 
     def predict(self, queries):
         return np.full(len(queries), 0.5)
+
+
+def test_the_order_of_names_follows_the_builtins_not_the_import_order(monkeypatch):
+    """Built-in modules imported in another order (b before a, a plugin between) still list as declared."""
+    reg: Registry = Registry("widget", builtins=("toy_mod_a", "toy_mod_b"))
+
+    def component(module: str):
+        def f():
+            return None
+
+        f.__module__ = module
+        return f
+
+    for name, module in (("b1", "toy_mod_b"), ("x", "toy_plugin"), ("a1", "toy_mod_a"), ("b2", "toy_mod_b"),
+                         ("a2", "toy_mod_a")):
+        monkeypatch.setitem(sys.modules, module, types.ModuleType(module))  # "imported": nothing left to load
+        reg.register(name, component(module))
+    assert reg.names() == ("a1", "a2", "b1", "b2", "x")
