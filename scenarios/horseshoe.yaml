@@ -11,10 +11,14 @@ data:
   episodes: 800
   max_steps: 1000
 planning:
-  variants: [STANDARD, CRITIC, H-CRITIC, EXACT-GP, ENSEMBLE, MC-DROPOUT]
-  # Ten plans per variant: the paper's success rates rest on very few plans, and rollouts of one plan
-  # are correlated, so the plans are what the intervals count.
-  seeds: 10
+  # The paper's five variants, two self-uncertainty baselines and the repaired history critic.
+  variants: [STANDARD, CRITIC, H-CRITIC, EXACT-GP, ENSEMBLE, MC-DROPOUT, H-CRITIC-R]
+  # Twenty plans per variant, from a power estimate: rollouts of one plan are correlated (intra-plan
+  # correlation 0.65 at ten plans per variant), so the plans are what the intervals count. At ten plan
+  # pairs the paired differences had a spread that needs ~16-18 pairs for 80 % power against CRITIC's and
+  # MC-DROPOUT's -37 / -46 points, and 20 pairs give 80 % power against about +/-35 points -- enough for
+  # the paper's +43.7 (H-CRITIC - STANDARD), not for the few points the other variants differ by.
+  seeds: 20
   rollouts: 10
   # The padded hand's workspace is a ~58 x 44 mm banana (results/collect/padded-default/workspace.png)
   # around the grasp at (0, -98). The goal (planned to 2.75 mm, reached within 4 mm: the authors' 5.5 : 8 mm
