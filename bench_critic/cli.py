@@ -5,98 +5,104 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import time
 from pathlib import Path
 
+from bench_critic.cli_tools import cmd_cache, cmd_list, cmd_replay
 from bench_critic.executors import EXECUTORS
 from bench_critic.hand.errors import GraspError
 from bench_critic.hand.spec import HANDS
+from bench_critic.progress import Progress
 from bench_critic.registry import PLUGINS_ENV, RegistryError, load_plugins
 from bench_critic.scenario import PROFILES, ProfileNotDefined, ScenarioError, load_scenario
 
 DEFAULT_CACHE = Path(os.environ.get("BENCH_CRITIC_CACHE", ".cache/bench-critic"))
 
 
+def _check_file(path: str, hand: str | None, profile: str | None, sets, echo: bool) -> list[str]:
+    """The errors of every (hand, profile) of a scenario file -- every registered hand and defined profile
+    unless one is named; with ``echo``, a line per one that validates."""
+    errors = []
+    for h in sorted(HANDS) if hand is None else [hand]:
+        for prof in PROFILES if profile is None else (profile,):
+            try:
+                sc = load_scenario(path, prof, hand=h, sets=sets)
+            except ProfileNotDefined:
+                if profile is None:  # checking every profile: only the defined ones count
+                    continue
+                raise
+            except ScenarioError as err:
+                errors.append(f"{err} (hand {h})")
+                break
+            if echo:
+                print(f"{path} [{h}, {prof}]: ok  (name {sc.name}, seed {sc.seed}, {sc.data.episodes} "
+                      f"episodes, hash {sc.digest()})")
+    return errors
+
+
 def _cmd_validate(args: argparse.Namespace) -> int:
     failed = 0
-    hands = sorted(HANDS) if args.hand is None else [args.hand]
     for path in args.scenarios:
-        profiles = PROFILES if args.profile is None else (args.profile,)
-        for hand in hands:
-            for profile in profiles:
-                try:
-                    sc = load_scenario(path, profile, hand=hand)
-                except ProfileNotDefined:
-                    if args.profile is None:  # checking every profile: only the defined ones count
-                        continue
-                    raise
-                except ScenarioError as err:
-                    print(f"bench-critic: error: {err} (hand {hand})", file=sys.stderr)
-                    failed += 1
-                    break
-                print(f"{path} [{hand}, {profile}]: ok  (name {sc.name}, seed {sc.seed}, {sc.data.episodes} "
-                      f"episodes, hash {sc.digest()})")
+        for err in _check_file(path, args.hand, args.profile, args.set, echo=True):
+            print(f"bench-critic: error: {err}", file=sys.stderr)
+            failed += 1
     return 2 if failed else 0
 
 
-class _Progress:
-    """A tqdm bar per stage: episodes of the collection (transitions/s in its postfix), then each stage's cells."""
-
-    def __init__(self, enabled: bool):
-        self.bar = None
-        self.enabled = enabled
-        self.stage: str | None = None
-        self.start = time.perf_counter()
-        self.first: int | None = None
-
-    def __call__(self, done: int, total: int, transitions: int, stage: str = "collect") -> None:
-        if not self.enabled:
-            return
-        from tqdm import tqdm
-
-        if self.bar is None or stage != self.stage:
-            self.close()
-            unit = "ep" if stage == "collect" else "cell"
-            self.bar = tqdm(total=total, initial=done, unit=unit, desc=stage, dynamic_ncols=True)
-            self.stage, self.first, self.start = stage, transitions, time.perf_counter()
-            return
-        self.bar.update(done - self.bar.n)
-        if stage == "collect":
-            rate = (transitions - (self.first or 0)) / max(1e-9, time.perf_counter() - self.start)
-            self.bar.set_postfix(transitions=transitions, per_s=f"{rate:.0f}")
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
-            self.bar = None
-
-
 def _load(args: argparse.Namespace):
-    """The scenario of a work command, with ``--hand`` applied."""
-    return load_scenario(args.scenario, args.profile, hand=args.hand)
+    """The scenario of a work command (``--hand``, ``--profile`` and ``--set`` applied), after the whole file
+    validated as ``validate`` checks it: a mistake in a profile or hand section this run does not use is
+    still a mistake."""
+    errors = _check_file(args.scenario, None, None, args.set, echo=False)
+    if errors:
+        raise ScenarioError("\n".join(errors))
+    return load_scenario(args.scenario, args.profile, hand=args.hand, sets=args.set)
+
+
+def _out_dir(out: str | None) -> Path | None:
+    """``--out`` as a directory path; an existing file there is an error, not an errno."""
+    if out is None:
+        return None
+    path = Path(out)
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"--out {out}: exists and is not a directory; give a directory (new or a run's)")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ValueError(f"--out {out}: {parent} is a file, not a directory")
+            break
+    return path
+
+
+def _executor(args: argparse.Namespace, sc):
+    """The executor the command line or the scenario's ``execution`` section asks for."""
+    from bench_critic.executors import make_executor
+
+    kind = args.executor or sc.execution.executor
+    workers = args.workers or sc.execution.workers
+    return kind, workers, make_executor(kind, workers, address=args.address or sc.execution.address)
+
+
+def _command(args: argparse.Namespace) -> str:
+    return " ".join(["bench-critic", *sys.argv[1:]]) if args.command_line is None else args.command_line
 
 
 def _cmd_collect(args: argparse.Namespace) -> int:
     from bench_critic.data.store import Collector
     from bench_critic.evaluation.instrument import measure
-    from bench_critic.executors import make_executor
     from bench_critic.reports.collection import write_collection_report
 
     sc = _load(args)
-    executor_kind = args.executor or sc.execution.executor
-    workers = args.workers or sc.execution.workers
-    out = Path(args.out) if args.out else Path("runs") / "collect" / f"{sc.name}-{sc.hand.model}-{sc.profile}"
-    progress = _Progress(not args.no_progress)
-    executor = make_executor(executor_kind, workers)
+    out = _out_dir(args.out) or Path("runs") / "collect" / f"{sc.name}-{sc.hand.model}-{sc.profile}"
+    progress = Progress(not args.no_progress)
+    executor_kind, workers, executor = _executor(args, sc)
     try:
         collector = Collector(sc, args.cache_dir, executor, progress)
         dataset = collector.collect()
     finally:
         progress.close()
         executor.close()
-    command = " ".join(["bench-critic", *sys.argv[1:]]) if args.command_line is None else args.command_line
     instrument = measure(sc, dataset, collector.key, args.cache_dir)
-    summary = write_collection_report(dataset, collector.arcs(), collector.stats, out, command,
+    summary = write_collection_report(dataset, collector.arcs(), collector.stats, out, _command(args),
                                       scenario=sc.name, seed=sc.seed, executor=f"{executor_kind} x{workers}",
                                       instrument=instrument)
     print(summary)
@@ -106,29 +112,48 @@ def _cmd_collect(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from bench_critic.evaluation.instrument import measure_scenario, read_instrument, write_instrument
-    from bench_critic.executors import make_executor
+    import time
+
+    from bench_critic.data.store import Collector
+    from bench_critic.evaluation.instrument import measure, read_instrument, write_instrument
     from bench_critic.experiments import get_kind
     from bench_critic.tracking.rundir import RunDir
 
     sc = _load(args)
     kind = get_kind(sc.kind)
-    executor_kind = args.executor or sc.execution.executor
-    workers = args.workers or sc.execution.workers
-    command = " ".join(["bench-critic", *sys.argv[1:]]) if args.command_line is None else args.command_line
-    if args.resume:
-        run_dir = RunDir.resume(Path(args.out) if args.out else _unfinished_run(sc), sc, command)
-        print(f"resuming {run_dir.path}", file=sys.stderr)
-    else:
-        run_dir = RunDir.create(sc, command, args.out)
-    progress = _Progress(not args.no_progress)
-    executor = make_executor(executor_kind, workers)
+    out = _out_dir(args.out)
+    progress = Progress(not args.no_progress)
+    executor_kind, workers, executor = _executor(args, sc)
+    run_dir = None
     try:
-        run_dir.record(execution={"executor": executor_kind, "workers": workers})
+        # The data first (or from the cache): what the scenario asks of them is checked before a run directory
+        # exists or a model is trained.
+        start = time.perf_counter()
+        collector = Collector(sc, args.cache_dir, executor, progress)
+        dataset = collector.collect()
+        collected_s = round(time.perf_counter() - start, 2)
+        if kind.check is not None:
+            _check_against_data(args.scenario, kind, sc, dataset)
+        if args.resume:
+            run_dir = RunDir.resume(out or _unfinished_run(sc), sc, _command(args))
+            print(f"resuming {run_dir.path}", file=sys.stderr)
+        else:
+            run_dir = RunDir.create(sc, _command(args), out)
+        run_dir.manifest["stages"].setdefault("collect", collected_s)
+        run_dir.record(execution={"executor": executor_kind, "workers": workers}, overrides=list(args.set))
         if read_instrument(run_dir.path) is None:  # the system under test, measured beside every result
             with run_dir.stage("instrument"):
-                write_instrument(run_dir.path, measure_scenario(sc, args.cache_dir, executor))
+                write_instrument(run_dir.path, measure(sc, dataset, collector.key, args.cache_dir))
         kind.run(sc, run_dir, args.cache_dir, executor, progress)
+    except KeyboardInterrupt:
+        if run_dir is not None:
+            run_dir.fail("interrupted", "interrupted by the user")
+        raise
+    except Exception as err:
+        if run_dir is not None:
+            run_dir.fail("failed", f"{type(err).__name__}: {err}")
+            print(f"bench-critic: the run directory {run_dir.path} is marked failed", file=sys.stderr)
+        raise
     finally:
         progress.close()
         executor.close()
@@ -137,6 +162,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(report.read_text())
     print(f"run directory: {run_dir.path}")
     return 0
+
+
+def _check_against_data(path: str, kind, sc, dataset) -> None:
+    """``kind.check``; a problem the data cannot hold is a scenario error naming the file."""
+    from bench_critic.planning.problem import ProblemError
+
+    try:
+        kind.check(sc, dataset)
+    except ProblemError as err:
+        raise ScenarioError(f"{path}: {err}") from None
 
 
 def _unfinished_run(sc) -> Path:
@@ -172,97 +207,6 @@ def _cmd_instrument(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_replay(args: argparse.Namespace) -> int:
-    import shlex
-    import subprocess
-
-    from bench_critic.tracking.recording import replay_command
-
-    path = Path(args.run_dir) / "recording.rrd"
-    if not path.is_file():
-        raise ValueError(f"{args.run_dir}: no recording.rrd (only planning runs log one)")
-    cmd = replay_command(path)
-    print(shlex.join(cmd))
-    if args.print_only:
-        return 0
-    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        print("bench-critic: no display here: run the command above where there is one (or copy the .rrd)",
-              file=sys.stderr)
-        return 0
-    return subprocess.call(cmd)
-
-
-def _registries() -> list[tuple[str, object]]:
-    """Every extension point's registry, titled as ``bench-critic list`` shows them."""
-    from bench_critic.critics.registry import CRITICS
-    from bench_critic.executors import EXECUTORS
-    from bench_critic.experiments import KINDS
-    from bench_critic.planning.interfaces import COSTS, PLANNERS
-
-    return [("hand models", HANDS), ("critics", CRITICS), ("costs", COSTS), ("planners", PLANNERS),
-            ("scenario kinds", KINDS), ("executors", EXECUTORS)]
-
-
-def _cmd_list(args: argparse.Namespace) -> int:
-    root = Path(args.scenarios_dir)
-    print(f"scenarios in {root}/:")
-    for path in sorted(root.glob("*.yaml")):
-        defined = []
-        for profile in PROFILES:
-            try:
-                sc = load_scenario(path, profile)
-            except ProfileNotDefined:
-                continue
-            except ScenarioError as err:
-                print(f"  {path.name}: INVALID: {str(err).splitlines()[-1].strip()}")
-                break
-            defined.append(profile)
-        else:
-            print(f"  {path.name:26s} kind {sc.kind:18s} profiles {', '.join(defined):22s} {sc.description}")
-    print(f"profiles: {', '.join(PROFILES)}")
-    from bench_critic.planning.variants import STANDARD
-
-    print(f"planning variants: {STANDARD} (path length), any critic's name (its moving average), or "
-          f"{{name, cost, critic}}")
-    for title, registry in _registries():
-        print(f"{title}:")
-        for e in registry.entries():
-            settings = f"  [settings: {e.config.__name__}]" if e.config is not None else ""
-            print(f"  {e.name:18s} {e.summary}{settings}")
-    return 0
-
-
-def _cmd_cache(args: argparse.Namespace) -> int:
-    import pandas as pd
-
-    from bench_critic.tracking import cache
-
-    root = args.cache_dir
-    if args.action == "ls":
-        rows = [e.row() for e in cache.entries(root)]
-        if not rows:
-            print(f"{root}: empty")
-            return 0
-        table = pd.DataFrame(rows)
-        print(table.to_string(index=False))
-        print(f"{len(rows)} entries, {table['MB'].sum():.1f} MB in {root}")
-        return 0
-    if args.action == "verify":
-        bad = 0
-        for entry in cache.entries(root):
-            problems = cache.verify(entry)
-            bad += bool(problems)
-            status = "ok" if not problems else "BAD: " + "; ".join(problems)
-            print(f"{entry.kind}/{entry.key}: {status}")
-        print(f"{bad} bad entries" if bad else "every entry intact")
-        return 1 if bad else 0
-    removed = cache.gc(root, args.older_than_days, args.dry_run)
-    for entry, why in removed:
-        print(f"{'would remove' if args.dry_run else 'removed'} {entry.kind}/{entry.key} ({why})")
-    print(f"{len(removed)} entries {'to remove' if args.dry_run else 'removed'}")
-    return 0
-
-
 def _cmd_report(args: argparse.Namespace) -> int:
     import shutil
 
@@ -284,61 +228,104 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_set(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one field after the profile's overrides, e.g. --set planning.seeds=20 or "
+                        "--set planning.goals.0.radius=3 (the value is read as YAML; validated by the schema, part "
+                        "of the scenario hash and recorded in the manifest); repeatable")
+
+
+def _add_cache_dir(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--cache-dir", type=Path, default=DEFAULT_CACHE,
+                   help=f"the artifact cache (default {DEFAULT_CACHE}, or $BENCH_CRITIC_CACHE)")
+
+
 def _add_work_options(p: argparse.ArgumentParser, out_help: str) -> None:
     """The options of the commands that do a scenario's work (collect, run)."""
-    p.add_argument("scenario", metavar="SCENARIO")
-    p.add_argument("--profile", choices=PROFILES, default="default")
+    p.add_argument("scenario", metavar="SCENARIO", help="the scenario's YAML file (e.g. scenarios/horseshoe.yaml)")
+    p.add_argument("--profile", choices=PROFILES, default="default",
+                   help="the scale to run at: quick (minutes), default (the committed results), paper (Ray)")
     p.add_argument("--hand", choices=sorted(HANDS), default=None,
                    help="the registered hand model to run on (default: the scenario's hand.model)")
+    _add_set(p)
     p.add_argument("--workers", type=int, default=None, help="worker processes (default: the scenario's)")
-    p.add_argument("--executor", choices=EXECUTORS.names(), default=None)
-    p.add_argument("--cache-dir", type=Path, default=DEFAULT_CACHE)
+    p.add_argument("--executor", choices=EXECUTORS.names(), default=None,
+                   help="where the work runs (default: the scenario's execution.executor); never changes results")
+    p.add_argument("--address", default=None, metavar="ADDR",
+                   help="join the running Ray cluster at ADDR (e.g. auto or ray://head:10001) instead of starting "
+                        "a local instance; with --executor ray")
+    _add_cache_dir(p)
     p.add_argument("--out", default=None, help=out_help)
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars (for logs)")
     p.add_argument("--command-line", default=None, help=argparse.SUPPRESS)
+
+
+def version() -> str:
+    """``bench-critic 0.1.0, git <commit>`` (``(modified)`` when the tree has uncommitted changes)."""
+    from importlib import metadata
+
+    from bench_critic.tracking.provenance import git_state
+
+    git = git_state()
+    commit = f", git {git['commit'][:12]}{' (modified)' if git['dirty'] else ''}" if git["commit"] else ""
+    return f"bench-critic {metadata.version('bench-critic')}{commit}"
+
+
+class _Version(argparse.Action):
+    """``--version``, computed when asked (it runs git)."""
+
+    def __init__(self, option_strings, dest, **kwargs):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(version())
+        parser.exit()
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="bench-critic", description=__doc__)
+    parser.add_argument("--version", action=_Version, help="print the version and the git commit, and exit")
     parser.add_argument("--plugin", action="append", default=[], metavar="MODULE",
                         help=f"import MODULE first: the components it registers take part (also {PLUGINS_ENV})")
     sub = parser.add_subparsers(dest="cmd", required=True)
     p = sub.add_parser("validate", help="check scenario files against the schema")
-    p.add_argument("scenarios", nargs="+", metavar="SCENARIO")
+    p.add_argument("scenarios", nargs="+", metavar="SCENARIO", help="scenario YAML files")
     p.add_argument("--profile", choices=PROFILES, default=None, help="check one profile (default: every defined one)")
     p.add_argument("--hand", choices=sorted(HANDS), default=None, help="check one hand model (default: every one)")
+    _add_set(p)
     p.set_defaults(func=_cmd_validate)
     p = sub.add_parser("collect", help="collect (or load from the cache) the scenario's random-action data")
-    _add_work_options(p, "report directory (default runs/collect/<name>-<profile>)")
+    _add_work_options(p, "report directory (default runs/collect/<name>-<hand>-<profile>)")
     p.set_defaults(func=_cmd_collect)
     p = sub.add_parser("run", help="run every stage the scenario needs into a run directory")
     _add_work_options(p, "run directory (default runs/<name>/<UTC time>-<hash>)")
     p.set_defaults(func=_cmd_run)
     p.add_argument("--resume", action="store_true",
                    help="continue an interrupted run (--out DIR, or the newest unfinished one) without redoing "
-                        "finished cells")
+                        "finished cells; give the same --profile, --hand and --set")
     p = sub.add_parser("report", help="rebuild the reports of finished runs from their stored tables")
-    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
+    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR", help="finished run directories (e.g. results/*/default)")
     p.add_argument("--out", default=None, help="build the reports there (one sub-directory per run when several)")
     p.set_defaults(func=_cmd_report)
     p = sub.add_parser("instrument", help="measure the hand behind finished runs (instrument.json) and rebuild "
                                           "their reports")
-    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
-    p.add_argument("--cache-dir", type=Path, default=DEFAULT_CACHE)
+    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR", help="finished run directories")
+    _add_cache_dir(p)
     p.set_defaults(func=_cmd_instrument)
     p = sub.add_parser("replay", help="open a run's recording in the Rerun viewer (and print the command)")
-    p.add_argument("run_dir", metavar="RUN_DIR")
+    p.add_argument("run_dir", metavar="RUN_DIR", help="a planning run's directory (holding recording.rrd)")
     p.add_argument("--print-only", action="store_true", help="print the viewer command without starting it")
-    p.set_defaults(func=_cmd_replay)
+    p.set_defaults(func=cmd_replay)
     p = sub.add_parser("list", help="shipped scenarios and every registered component")
-    p.add_argument("--scenarios-dir", default="scenarios")
-    p.set_defaults(func=_cmd_list)
+    p.add_argument("--scenarios-dir", default="scenarios", help="where the scenario files are (default scenarios)")
+    p.set_defaults(func=cmd_list)
     p = sub.add_parser("cache", help="the artifact cache: ls, verify, gc")
-    p.add_argument("action", choices=("ls", "verify", "gc"))
-    p.add_argument("--cache-dir", type=Path, default=DEFAULT_CACHE)
+    p.add_argument("action", choices=("ls", "verify", "gc"),
+                   help="ls: list entries; verify: check every entry; gc: remove damaged, temporary and old entries")
+    _add_cache_dir(p)
     p.add_argument("--older-than-days", type=float, default=None, help="gc: also remove entries unused this long")
     p.add_argument("--dry-run", action="store_true", help="gc: say what would be removed")
-    p.set_defaults(func=_cmd_cache)
+    p.set_defaults(func=cmd_cache)
     return parser
 
 

@@ -12,15 +12,23 @@ from typing import Annotated
 
 from pydantic import BaseModel, ConfigDict, Field
 
-PositiveInt = Annotated[int, Field(gt=0)]
+# Every count a scenario gives is bounded, so a typo of a few digits is an error at validation instead of a run
+# that never ends: ten million of anything (episodes, steps, samples, iterations, seeds, rollouts) is far
+# beyond what a study on one machine or a small Ray cluster finishes (the paper profile collects 5,200 episodes).
+MAX_COUNT = 10_000_000
+# Root seeds are 32-bit: what every consumer (numpy, torch, PyBullet's own draws) takes without folding.
+MAX_SEED = 2**32 - 1
+PositiveInt = Annotated[int, Field(gt=0, le=MAX_COUNT)]
+NonNegativeInt = Annotated[int, Field(ge=0, le=MAX_COUNT)]
 PositiveFloat = Annotated[float, Field(gt=0)]
 Fraction = Annotated[float, Field(ge=0, lt=1)]
 
 
 class Strict(BaseModel):
-    """Base of every config model: unknown keys are rejected, instances are immutable."""
+    """Base of every config model: unknown keys are rejected, every float is finite (NaN and infinity are
+    errors), instances are immutable."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 def deep_merge(base: dict, override: dict) -> dict:

@@ -8,6 +8,7 @@ each task carries its own seed.
 
 from __future__ import annotations
 
+import inspect
 import multiprocessing
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
@@ -104,6 +105,13 @@ EXECUTORS.register("ray", RayExecutor,
                    summary="Ray: a local instance of N CPUs (RayExecutor(address=...) joins a cluster)")
 
 
-def make_executor(kind: str, workers: int) -> Executor:
-    """The executor registered as ``kind`` with ``workers`` workers."""
-    return EXECUTORS.get(kind)(workers)
+def make_executor(kind: str, workers: int, address: str | None = None) -> Executor:
+    """The executor registered as ``kind`` with ``workers`` workers (joining the cluster at ``address``, for
+    the executors that take one)."""
+    factory = EXECUTORS.get(kind)
+    if address is None:
+        return factory(workers)
+    if "address" not in inspect.signature(factory).parameters:
+        raise ValueError(f"--address {address}: the {kind!r} executor runs on this machine; a cluster address is "
+                         "for --executor ray")
+    return factory(workers, address=address)

@@ -12,13 +12,15 @@ field path and what was expected.
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
+from copy import deepcopy
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
 from pydantic import Field, ValidationError, field_validator, model_validator
 
-from bench_critic.config_base import PositiveInt, Strict, deep_merge
+from bench_critic.config_base import MAX_SEED, PositiveInt, Strict, deep_merge
 from bench_critic.critics.config import CriticsConfig
 from bench_critic.data.config import DataConfig
 from bench_critic.executors import EXECUTORS
@@ -62,6 +64,7 @@ class ExecutionConfig(Strict):
 
     executor: str = "local"  # a registered executor (bench-critic list)
     workers: PositiveInt = 1
+    address: str | None = None  # a running Ray cluster to join (executor ray), e.g. "auto"
 
     @field_validator("executor")
     @classmethod
@@ -76,7 +79,7 @@ class Scenario(Strict):
     description: str = ""
     # What `bench-critic run` does with it: a registered kind (bench_critic/experiments/, bench-critic list).
     kind: str = "collect"
-    seed: Annotated[int, Field(ge=0)] = 0
+    seed: Annotated[int, Field(ge=0, le=MAX_SEED)] = 0
     hand: HandConfig = HandConfig()
     data: DataConfig = DataConfig()
     models: ModelsConfig = ModelsConfig()
@@ -112,15 +115,57 @@ class Scenario(Strict):
         return config_hash(self.model_dump(mode="json", exclude={"execution", "description"}))
 
 
+# Bounds on what a scenario file may make the loader do: its size, and the number of values it holds once its
+# aliases are expanded (a "billion laughs" file of nested aliases is a few hundred bytes that expand to 10^9
+# values; the shipped scenarios hold a few hundred).
+MAX_YAML_BYTES = 1 << 20
+MAX_YAML_VALUES = 100_000
+
+
+def _expanded_size(node: yaml.Node, memo: dict[int, int]) -> int:
+    """How many values ``node`` holds with every alias expanded (computed without expanding: aliases share
+    their node, and each node is counted once per reference through ``memo``)."""
+    if id(node) in memo:
+        return memo[id(node)]
+    memo[id(node)] = MAX_YAML_VALUES + 1  # a node reached again while counting it is a recursive alias
+    if isinstance(node, yaml.MappingNode):
+        size = 1 + sum(_expanded_size(k, memo) + _expanded_size(v, memo) for k, v in node.value)
+    elif isinstance(node, yaml.SequenceNode):
+        size = 1 + sum(_expanded_size(v, memo) for v in node.value)
+    else:
+        size = 1
+    memo[id(node)] = size = min(size, MAX_YAML_VALUES + 1)
+    return size
+
+
+def _load_bounded(path: Path, text: str):
+    """``text`` parsed with the unique-key safe loader, refused when its expanded size exceeds the bound."""
+    loader = _UniqueKeyLoader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        if _expanded_size(node, {}) > MAX_YAML_VALUES:
+            raise ScenarioError(f"{path}: holds more than {MAX_YAML_VALUES:,} values once its YAML aliases are "
+                                "expanded (a scenario needs a few hundred); refusing to load it")
+        return loader.construct_document(node)
+    finally:
+        loader.dispose()
+
+
 def _read_yaml(path: Path) -> dict:
     try:
+        size = path.stat().st_size
+        if size > MAX_YAML_BYTES:
+            raise ScenarioError(f"{path}: {size:,} bytes, more than a scenario file may hold "
+                                f"({MAX_YAML_BYTES:,}); refusing to load it")
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as err:
         raise ScenarioError(f"{path}: not a UTF-8 text file (byte {err.start})") from None
     except OSError as err:
         raise ScenarioError(f"{path}: cannot read the scenario file ({err.strerror or err})") from None
     try:
-        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+        data = _load_bounded(path, text)
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
@@ -153,8 +198,9 @@ def _resolve_parts(path: Path, seen: tuple[Path, ...] = ()) -> dict:
     return deep_merge(merged, data)
 
 
-def _format_errors(path: Path, profile: str, err: ValidationError) -> str:
-    lines = [f"{path}: invalid scenario (profile {profile}):"]
+def _format_errors(path: Path, profile: str, err: ValidationError, sets: Sequence[str] = ()) -> str:
+    given = "".join(f", --set {item}" for item in sets)
+    lines = [f"{path}: invalid scenario (profile {profile}{given}):"]
     for e in err.errors():
         loc = ".".join(str(x) for x in e["loc"]) or "(top level)"
         msg = e["msg"]
@@ -217,10 +263,53 @@ def resolve_dict(path: str | Path, profile: str = "default", hand: str | None = 
     return data
 
 
+def parse_set(item: str) -> tuple[list[str], Any]:
+    """``"planning.seeds=20"`` as (["planning", "seeds"], 20): the value is read as YAML (a number, a string, a
+    flow list or mapping such as ``[1, 2]``); a numeric key indexes a list (``planning.goals.0.radius=3``)."""
+    key, sep, text = item.partition("=")
+    parts = key.strip().split(".")
+    if not sep or not all(p.strip() for p in parts):
+        raise ScenarioError(f"--set {item!r}: expected dotted.key=value, e.g. planning.seeds=20")
+    if len(text) > 10_000:
+        raise ScenarioError(f"--set {key}: the value is longer than 10,000 characters")
+    try:
+        value = yaml.safe_load(text) if text.strip() else None
+    except yaml.YAMLError as err:
+        raise ScenarioError(f"--set {key}: the value {text!r} is not valid YAML ({getattr(err, 'problem', err)})") \
+            from None
+    return [p.strip() for p in parts], value
+
+
+def apply_sets(data: dict, sets: Sequence[str]) -> dict:
+    """``data`` with each ``--set dotted.key=value`` applied (after the hand's and the profile's overrides)."""
+    out = deepcopy(data)
+    for item in sets:
+        parts, value = parse_set(item)
+        node: Any = out
+        for depth, part in enumerate(parts):
+            here = ".".join(parts[: depth + 1])
+            last = depth == len(parts) - 1
+            if isinstance(node, list):
+                if not part.isdigit() or int(part) >= len(node):
+                    raise ScenarioError(f"--set {item}: {here}: expected a list index below {len(node)}")
+                key: Any = int(part)
+            elif isinstance(node, dict):
+                key = part
+            else:
+                raise ScenarioError(f"--set {item}: {'.'.join(parts[:depth])} is a value, not a section")
+            if last:
+                node[key] = value
+            else:
+                if isinstance(node, dict) and node.get(key) is None:
+                    node[key] = {}  # a section the file leaves to its defaults
+                node = node[key]
+    return out
+
+
 def load_scenario(path: str | Path, profile: str = "default", overrides: dict[str, Any] | None = None,
-                  hand: str | None = None) -> Scenario:
-    """Load, merge, apply ``hand`` (a registered hand model, else the file's), ``profile`` and optional extra
-    ``overrides``, and validate a scenario file.
+                  hand: str | None = None, sets: Sequence[str] = ()) -> Scenario:
+    """Load, merge, apply ``hand`` (a registered hand model, else the file's), ``profile``, optional extra
+    ``overrides`` and the command line's ``sets`` (``dotted.key=value``), and validate a scenario file.
 
     Raises:
         ScenarioError: with one message naming the file, each bad field's path and what was expected.
@@ -229,9 +318,13 @@ def load_scenario(path: str | Path, profile: str = "default", overrides: dict[st
     data = resolve_dict(path, profile, hand)
     if overrides:
         data = deep_merge(data, overrides)
+    if sets:
+        if any(parse_set(item)[0][0] == "profile" for item in sets):
+            raise ScenarioError(f"{path}: --set profile: choose the profile with --profile")
+        data = apply_sets(data, sets)
     try:
         # Strict JSON-mode validation: YAML lists may fill tuples, but "40" is no integer, 12.5 no
         # count and "yes" no boolean -- no silent coercion.
         return Scenario.model_validate_json(json.dumps(data), strict=True)
     except ValidationError as err:
-        raise ScenarioError(_format_errors(path, profile, err)) from None
+        raise ScenarioError(_format_errors(path, profile, err, sets)) from None

@@ -6,7 +6,7 @@ from typing import Annotated
 
 from pydantic import Field, SerializeAsAny, field_validator, model_validator
 
-from bench_critic.config_base import PositiveInt, Strict
+from bench_critic.config_base import MAX_COUNT, PositiveInt, Strict
 from bench_critic.critics.registry import CRITICS, CriticOptions
 
 # The critics themselves are registered in bench_critic/critics/registry.py (CRITICS).
@@ -17,18 +17,18 @@ class CriticsConfig(Strict):
 
     # Algorithm 1: n in [m_l, m_h] steps of future, n_h past actions (the paper's 40).
     n_range: tuple[PositiveInt, PositiveInt] = (1, 20)
-    n_history: Annotated[int, Field(ge=0)] = 40
+    n_history: Annotated[int, Field(ge=0, le=MAX_COUNT)] = 40
     samples: PositiveInt = 20_000
     # Fraction of the H_critic episodes the critics may use (the rest is their held-out test set).
     data_fraction: Annotated[float, Field(gt=0, le=1)] = 1.0
     test_fraction: Annotated[float, Field(gt=0, lt=1)] = 0.2
     # Local GP: neighbours per query, and the subsample its kernel hyperparameters are fitted on.
-    k: Annotated[int, Field(ge=2)] = 20
-    hyper_subsample: Annotated[int, Field(ge=50)] = 1000
+    k: Annotated[int, Field(ge=2, le=MAX_COUNT)] = 20
+    hyper_subsample: Annotated[int, Field(ge=50, le=MAX_COUNT)] = 1000
     # Exact GP: the training subsample. Measured on 2 cores, 87-D, one thread (tests/bench/test_bench_gp.py):
     # one marginal-likelihood step costs 0.14 s at 500 points, 0.32 s at 1,000, 2.3 s at 2,000 and 16.5 s at
     # 4,000 -- a 100-step fit takes 32 s at 1,000 but 4 minutes at 2,000, in every cell of a sweep.
-    exact_gp_points: Annotated[int, Field(ge=50)] = 1000
+    exact_gp_points: Annotated[int, Field(ge=50, le=MAX_COUNT)] = 1000
     # Settings of individual registered critics, by name, each validated by the model its critic registered.
     options: dict[str, SerializeAsAny[CriticOptions]] = {}
 

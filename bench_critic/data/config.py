@@ -6,7 +6,7 @@ from typing import Annotated
 
 from pydantic import Field
 
-from bench_critic.config_base import PositiveInt, Strict
+from bench_critic.config_base import MAX_COUNT, PositiveInt, Strict
 from bench_critic.data.policy import PolicyConfig
 
 
@@ -27,7 +27,7 @@ class DataConfig(Strict):
     policy: PolicyConfig = PolicyConfig()
     # The failing transition and this many before it are labelled failures for the classifier
     # (the original labelled the final two as well).
-    failure_label_before: Annotated[int, Field(ge=0)] = 2
+    failure_label_before: Annotated[int, Field(ge=0, le=MAX_COUNT)] = 2
     split: SplitConfig = SplitConfig()
 
     def collection_key(self) -> dict:

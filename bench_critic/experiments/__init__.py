@@ -3,6 +3,9 @@
 Each kind's ``run(scenario, run_dir, cache_root, executor, progress)`` does its stages and writes its
 tables and report into the run directory; its report builder rebuilds the report from those tables.
 ``sections`` name the study sections of a scenario that kind reads (and needs); no other kind may have them.
+``check(scenario, dataset)``, where a kind has one, raises when the scenario asks for something its collected
+data cannot hold (a goal outside the workspace): ``bench-critic run`` calls it after the collection and before
+a run directory exists or any model is trained.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ class Kind:
     run: Callable
     report: Callable
     sections: tuple[str, ...] = ()
+    check: Callable | None = None
 
 
 KINDS: Registry[Kind] = Registry("scenario kind", builtins=tuple(

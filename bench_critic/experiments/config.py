@@ -6,7 +6,7 @@ from typing import Annotated
 
 from pydantic import Field, field_validator
 
-from bench_critic.config_base import PositiveFloat, Strict
+from bench_critic.config_base import MAX_COUNT, PositiveFloat, Strict
 from bench_critic.critics.registry import CRITICS
 
 
@@ -19,9 +19,9 @@ class ModelSweepConfig(Strict):
     """The data-size study (paper Fig. 2a): train on fractions of H_model, evaluate on H_critic."""
 
     fractions: list[Annotated[float, Field(gt=0, le=1)]] = [0.01, 0.02, 0.05, 0.1, 0.25, 0.4, 0.6, 0.8, 1.0]
-    seeds: Annotated[int, Field(ge=1)] = 3
-    horizons: list[Annotated[int, Field(ge=1)]] = [1, 5, 10, 20, 40]
-    windows: Annotated[int, Field(ge=1)] = 500
+    seeds: Annotated[int, Field(ge=1, le=MAX_COUNT)] = 3
+    horizons: list[Annotated[int, Field(ge=1, le=MAX_COUNT)]] = [1, 5, 10, 20, 40]
+    windows: Annotated[int, Field(ge=1, le=MAX_COUNT)] = 500
 
     @field_validator("fractions", "horizons")
     @classmethod
@@ -35,13 +35,13 @@ class CriticSweepConfig(Strict):
     """The critic data-size study (paper Fig. 3): fit critics on fractions of their training episodes."""
 
     fractions: list[Annotated[float, Field(gt=0, le=1)]] = [0.05, 0.1, 0.2, 0.4, 0.6, 0.8, 1.0]
-    seeds: Annotated[int, Field(ge=1)] = 3
+    seeds: Annotated[int, Field(ge=1, le=MAX_COUNT)] = 3
     # Registered critics (bench-critic list); both default to every one.
     critics: list[str] = Field(default_factory=every_critic)
     # The calibration table covers these (at the full fraction, first seed).
     calibration: list[str] = Field(default_factory=every_critic)
     # Neighbour counts K tried for the local-GP critics in that cell (the authors tried 100, 5, 2, 3).
-    k_values: list[Annotated[int, Field(ge=2)]] = [3, 5, 10, 20, 50, 100]
+    k_values: list[Annotated[int, Field(ge=2, le=MAX_COUNT)]] = [3, 5, 10, 20, 50, 100]
 
     @field_validator("fractions")
     @classmethod
@@ -59,7 +59,7 @@ class CriticMapConfig(Strict):
 
     critic: str  # a registered critic
     cell_mm: PositiveFloat = 2.0
-    min_visits: Annotated[int, Field(ge=1)] = 3
+    min_visits: Annotated[int, Field(ge=1, le=MAX_COUNT)] = 3
 
     @field_validator("critic")
     @classmethod

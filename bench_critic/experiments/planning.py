@@ -252,8 +252,9 @@ def plan_and_record(sc: Scenario, run_dir: RunDir, cache_root: str | Path, execu
     with run_dir.stage("recording"):
         from bench_critic.tracking.recording import write_recording
 
-        write_recording(run_dir.path / "recording.rrd", specs, tables["plans"], tables["paths"],
-                        recording_id=f"{sc.name}-{sc.digest()}")
+        written = write_recording(run_dir.path / "recording.rrd", specs, tables["plans"], tables["paths"],
+                                  recording_id=f"{sc.name}-{sc.digest()}")
+    run_dir.record(recording_bytes=written.stat().st_size)  # whether results/ may commit it (10 MB at most)
     return tables
 
 
@@ -263,5 +264,10 @@ def report(run_dir: str | Path) -> str:
     return write_planning_report(run_dir)
 
 
-KINDS.register("planning", Kind(run, report, sections=("planning",)),
+def check(sc: Scenario, dataset: Dataset) -> None:
+    """The scenario's planning problems can be posed on the workspace its data visited (raises ProblemError)."""
+    build_problems(sc, dataset)
+
+
+KINDS.register("planning", Kind(run, report, sections=("planning",), check=check),
                summary="plan with every variant and roll each plan out (paper Fig. 4, Table I)")

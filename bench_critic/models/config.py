@@ -6,7 +6,7 @@ from typing import Annotated
 
 from pydantic import Field
 
-from bench_critic.config_base import PositiveInt, Strict
+from bench_critic.config_base import MAX_COUNT, PositiveInt, Strict
 
 Probability = Annotated[float, Field(ge=0, lt=1)]
 
@@ -39,14 +39,14 @@ class TransitionConfig(Strict):
 class EnsembleConfig(Strict):
     """M independently initialized networks, each trained on a bootstrap resample of the episodes."""
 
-    members: Annotated[int, Field(ge=2)] = 5
+    members: Annotated[int, Field(ge=2, le=MAX_COUNT)] = 5
     bootstrap: bool = True
 
 
 class MCDropoutConfig(Strict):
     """Stochastic forward passes with dropout left on."""
 
-    passes: Annotated[int, Field(ge=2)] = 20
+    passes: Annotated[int, Field(ge=2, le=MAX_COUNT)] = 20
 
 
 class ClassifierConfig(Strict):

@@ -6,7 +6,7 @@ from typing import Annotated
 
 from pydantic import Field, SerializeAsAny, field_validator, model_validator
 
-from bench_critic.config_base import PositiveFloat, PositiveInt, Strict
+from bench_critic.config_base import MAX_COUNT, PositiveFloat, PositiveInt, Strict
 from bench_critic.planning.geometry import Circle, Obstacle, Polygon, horseshoe
 from bench_critic.planning.interfaces import DEFAULT_PLANNER, PLANNERS, PlannerConfig
 from bench_critic.planning.variants import VariantSpec
@@ -84,7 +84,7 @@ class RandomGoalsSpec(Strict):
     """Goals drawn from the workspace estimate (away from the start), each with random circular obstacles."""
 
     count: PositiveInt = 5
-    obstacles: Annotated[int, Field(ge=0)] = 6
+    obstacles: Annotated[int, Field(ge=0, le=MAX_COUNT)] = 6
     obstacle_radius: PositiveFloat = 1.0
     min_start_distance_mm: Annotated[float, Field(ge=0)] = 8.0
     radius: PositiveFloat = 2.5

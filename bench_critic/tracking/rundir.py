@@ -113,7 +113,13 @@ class RunDir:
         self.manifest.update(fields)
         self._write()
 
+    def fail(self, status: str, reason: str) -> None:
+        """Mark the run ``failed`` (or ``interrupted``) with its reason; ``--resume`` continues it."""
+        self.manifest.update(status=status, reason=reason, stopped_utc=_utc())
+        self._write()
+
     def complete(self) -> None:
+        self.manifest.pop("reason", None)
         self.manifest["status"] = "complete"
         self.manifest["finished_utc"] = _utc()
         self._write()
