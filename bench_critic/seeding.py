@@ -20,6 +20,15 @@ def stream(seed: int, name: str, *index: int) -> np.random.SeedSequence:
     return np.random.SeedSequence(entropy=seed, spawn_key=(_name_key(name), *index))
 
 
+def int_seed(seed: int, name: str, *index: int) -> int:
+    """A 32-bit int seed drawn from ``stream(seed, name, *index)``, for consumers that take an int root seed.
+
+    It is drawn from its own named stream, so the studies' cells (``int_seed(s, "model_sweep", 0)``,
+    ``int_seed(s, "critic_sweep", 0)``) neither reuse the root seed ``s`` nor each other's seeds.
+    """
+    return int(stream(seed, name, *index).generate_state(1)[0])
+
+
 def generator(seed: int, name: str, *index: int) -> np.random.Generator:
     """A ``numpy.random.Generator`` on ``stream(seed, name, *index)``."""
     return np.random.default_rng(stream(seed, name, *index))

@@ -30,6 +30,10 @@ import numpy as np
 from bench_critic.data.store import Dataset
 from bench_critic.models.evaluate import regular_transitions
 
+# The version of the critic samples this module generates (and critics/setup.py stores), part of their cache key:
+# bump when the output of this code changes (sampling, targets, stored fields), so that no stale samples are reused.
+FORMAT_VERSION = 1
+
 # What a critic predicts: the model's error over the next n steps, or (Algorithm 1's H-CRITIC target) that plus
 # its error over the n_h steps that led to the query's state.
 TARGETS = ("future", "future+history")

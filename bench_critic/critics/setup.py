@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bench_critic.critics import algorithm1
 from bench_critic.critics.algorithm1 import CriticSamples, generate
 from bench_critic.critics.registry import CriticContext
 from bench_critic.data.store import Collector, Dataset, data_key, split_episodes, take_fraction
@@ -24,6 +25,13 @@ from bench_critic.tracking.atomic import atomic_write
 
 FIELDS = ("state", "action", "steps", "history", "error_future", "error_history", "episode", "start",
           "changes_future", "changes_history")
+# Dimensions of each stored array: (N, state), (N, action), (N, n_h, action); every other field is (N,).
+NDIM = {"state": 2, "action": 2, "history": 3}
+INTEGER_FIELDS = ("steps", "episode", "start", "changes_future", "changes_history")
+
+
+class SamplesFileError(ValueError):
+    """A stored critic-sample file is missing, unreadable or inconsistent (the message says which, on one line)."""
 
 
 @dataclass
@@ -46,29 +54,77 @@ def _save(path: Path, samples: CriticSamples) -> None:
     atomic_write(path, write)
 
 
+def _one_line(err: BaseException) -> str:
+    return f"{type(err).__name__}: {' '.join(str(err).split())}"
+
+
+def read_samples(path: Path) -> CriticSamples:
+    """The critic samples stored in ``path``; ``SamplesFileError`` if missing, unreadable or inconsistent."""
+    path = Path(path)
+    if not path.is_file():
+        raise SamplesFileError("missing" if not path.exists() else "not a file")
+    try:
+        z = np.load(path, allow_pickle=False)
+    except Exception as err:  # a damaged archive raises many types (zipfile, zlib, struct, numpy's header parser)
+        raise SamplesFileError(f"not a readable npz archive ({_one_line(err)})") from None
+    if not isinstance(z, np.lib.npyio.NpzFile):
+        raise SamplesFileError("a bare .npy array, not an npz archive of critic samples")
+    with z:
+        missing = [f for f in FIELDS if f not in z.files]
+        if missing:
+            raise SamplesFileError(f"missing array(s) {', '.join(missing)}")
+        try:
+            arrays = {f: z[f] for f in FIELDS}
+        except Exception as err:  # a damaged member: bad CRC, truncated data, unreadable header
+            raise SamplesFileError(f"unreadable array ({_one_line(err)})") from None
+    for f, a in arrays.items():
+        if a.ndim != NDIM.get(f, 1) or not np.issubdtype(a.dtype, np.integer if f in INTEGER_FIELDS else np.number):
+            raise SamplesFileError(f"array {f} is {a.dtype} of shape {a.shape}, expected {NDIM.get(f, 1)}-D "
+                                   f"{'integers' if f in INTEGER_FIELDS else 'numbers'}")
+    lengths = {f: len(a) for f, a in arrays.items()}
+    if len(set(lengths.values())) > 1:
+        raise SamplesFileError("arrays of different lengths (" + ", ".join(f"{f} {n}" for f, n in lengths.items())
+                               + ")")
+    if arrays["history"].shape[2] != arrays["action"].shape[1]:
+        raise SamplesFileError(f"history has {arrays['history'].shape[2]} action columns, action "
+                               f"{arrays['action'].shape[1]}")
+    return CriticSamples(**arrays)
+
+
 def load_samples(path: Path) -> CriticSamples | None:
     """The critic samples stored in ``path``, or None if the file is missing, unreadable or inconsistent."""
     try:
-        with np.load(path, allow_pickle=False) as z:
-            arrays = {f: z[f] for f in FIELDS}
-    except (OSError, KeyError, ValueError):
+        return read_samples(path)
+    except SamplesFileError:
         return None
-    n = len(arrays["steps"])
-    if any(len(v) != n for v in arrays.values()):
-        return None
-    return CriticSamples(**arrays)
+
+
+def samples_key(model_key: str | None, episodes, count: int, sc: Scenario, name: str) -> str:
+    """Cache key of Algorithm 1's samples: the model, the episodes, the settings and the samples' format."""
+    cfg = sc.critics
+    return config_hash({"format": algorithm1.FORMAT_VERSION, "model": model_key,
+                        "episodes": [int(e) for e in episodes], "count": count, "n_range": list(cfg.n_range),
+                        "n_history": cfg.n_history, "seed": sc.seed, "name": name})
+
+
+def _fits(samples: CriticSamples, count: int, n_history: int, model: TransitionModel) -> bool:
+    """Whether cached samples have the shapes this request makes (a file under its key always should)."""
+    return (len(samples) == count and samples.history.shape[1] == n_history
+            and samples.state.shape[1] == model.state_dim and samples.action.shape[1] == model.action_dim)
 
 
 def critic_samples(model: TransitionModel, dataset: Dataset, episodes, count: int, sc: Scenario, name: str,
                    cache_root: str | Path | None) -> CriticSamples:
-    """Algorithm 1 on ``episodes`` with ``model``, cached by the model, the episodes and the settings."""
+    """Algorithm 1 on ``episodes`` with ``model``, cached by the model, the episodes and the settings.
+
+    A cached file that is damaged or does not fit the request is ignored and overwritten.
+    """
     cfg = sc.critics
-    key = config_hash({"model": model.info.get("key"), "episodes": [int(e) for e in episodes], "count": count,
-                       "n_range": list(cfg.n_range), "n_history": cfg.n_history, "seed": sc.seed, "name": name})
+    key = samples_key(model.info.get("key"), episodes, count, sc, name)
     path = Path(cache_root) / "critic_data" / f"{key}.npz" if cache_root else None
     if path is not None and path.is_file():
         cached = load_samples(path)
-        if cached is not None and len(cached) == count:
+        if cached is not None and _fits(cached, count, cfg.n_history, model):
             return cached
     samples = generate(model, dataset.subset(episodes), count, cfg.n_range, cfg.n_history,
                        generator(sc.seed, f"algorithm1:{name}"))
@@ -77,19 +133,30 @@ def critic_samples(model: TransitionModel, dataset: Dataset, episodes, count: in
     return samples
 
 
+def critic_split(sc: Scenario, episode_ids) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(the transition model's episodes, the critics' training episodes, their test episodes)."""
+    model_eps, critic_eps = split_episodes(episode_ids, sc.data.split.model_fraction, sc.seed)
+    model_eps = take_fraction(model_eps, sc.models.data_fraction, sc.seed, "models")
+    pool = take_fraction(critic_eps, sc.critics.data_fraction, sc.seed, "critics")
+    train_eps, test_eps = train_val_split(pool, sc.critics.test_fraction, sc.seed, "critic-test")
+    return model_eps, train_eps, test_eps
+
+
+def sample_counts(sc: Scenario) -> dict[str, int]:
+    """How many Algorithm 1 samples ``prepare`` draws for the critics' training and test sets."""
+    return {"train": sc.critics.samples, "test": max(200, sc.critics.samples // 4)}
+
+
 def prepare(sc: Scenario, cache_root: str | Path, executor=None, progress=None) -> CriticSetup:
     """Collect (or load) the data, fit (or load) the model, and generate (or load) the critic samples."""
     collector = Collector(sc, cache_root, executor, progress)
     dataset = collector.collect()
     key = data_key(sc)
-    model_eps, critic_eps = split_episodes(dataset.episode_ids, sc.data.split.model_fraction, sc.seed)
-    model_eps = take_fraction(model_eps, sc.models.data_fraction, sc.seed, "models")
+    model_eps, train_eps, test_eps = critic_split(sc, dataset.episode_ids)
     model = transition_model(dataset, key, model_eps, sc.models, sc.seed, "single", cache_root)
-    pool = take_fraction(critic_eps, sc.critics.data_fraction, sc.seed, "critics")
-    train_eps, test_eps = train_val_split(pool, sc.critics.test_fraction, sc.seed, "critic-test")
-    n_test = max(200, sc.critics.samples // 4)
-    train = critic_samples(model, dataset, train_eps, sc.critics.samples, sc, "train", cache_root)
-    test = critic_samples(model, dataset, test_eps, n_test, sc, "test", cache_root)
+    counts = sample_counts(sc)
+    train = critic_samples(model, dataset, train_eps, counts["train"], sc, "train", cache_root)
+    test = critic_samples(model, dataset, test_eps, counts["test"], sc, "test", cache_root)
     return CriticSetup(dataset, model, model_eps, train_eps, test_eps, train, test,
                        {"data": key, "model": model.info.get("key")})
 

@@ -13,7 +13,6 @@ not the number of episodes: a larger profile reuses a smaller one's episodes and
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -37,10 +36,18 @@ from bench_critic.executors import Executor, SerialExecutor
 from bench_critic.hashing import config_hash
 from bench_critic.scenario import Scenario
 from bench_critic.seeding import generator
-from bench_critic.tracking.atomic import atomic_write, atomic_write_json, remove_stale_temporaries, sha256_file
+from bench_critic.tracking.atomic import (
+    atomic_write,
+    atomic_write_json,
+    read_json_object,
+    remove_stale_temporaries,
+    sha256_file,
+)
 from bench_critic.tracking.provenance import provenance
 
-# Bump when the random-action policy or the episode table changes what an episode stores.
+# The version of the episodes this module and data/episodes.py collect, part of their cache key (``data_key``):
+# bump when the output of this code changes (the random-action policy, the simulation loop, the episode table), so
+# that no stale episodes are reused.
 FORMAT_VERSION = 1
 
 
@@ -140,8 +147,26 @@ def read_episode(path: Path, index: int) -> pd.DataFrame | None:
         if int(meta.get(b"bench_critic.rows", b"-1")) != len(table):
             return None
         return table
-    except (OSError, pa.ArrowException, ValueError):
+    except (OSError, pa.ArrowException, ValueError, KeyError, TypeError, IndexError):
         return None
+
+
+def read_arcs(path: Path) -> pd.DataFrame | None:
+    """The cached quasi-static arcs, or None if the file is missing or unreadable."""
+    if not path.is_file():
+        return None
+    try:
+        return read_checked_table(path).to_pandas()
+    except (OSError, pa.ArrowException, ValueError, KeyError, TypeError, IndexError):
+        return None
+
+
+def read_dataset_meta(path: Path) -> dict:
+    """A consolidated dataset's metadata (``dataset-N.json``); ``ValueError`` saying why if it is unusable."""
+    meta = read_json_object(path, "dataset description")
+    if not isinstance(meta.get("sha256"), str):
+        raise ValueError("no sha256 of its table")
+    return meta
 
 
 class Collector:
@@ -179,11 +204,14 @@ class Collector:
         if not (table_path.is_file() and meta_path.is_file()):
             return None
         try:
-            meta = json.loads(meta_path.read_text())
-            if meta.get("sha256") != sha256_file(table_path):
+            meta = read_dataset_meta(meta_path)
+            if meta["sha256"] != sha256_file(table_path):
                 return None
-            return Dataset(read_checked_table(table_path).to_pandas(), meta)
-        except (OSError, ValueError, pa.ArrowException):
+            table = read_checked_table(table_path)
+            if list(table.column_names) != list(COLUMNS):
+                return None
+            return Dataset(table.to_pandas(), meta)
+        except (OSError, ValueError, pa.ArrowException, KeyError, TypeError, IndexError):
             return None
 
     def collect(self) -> Dataset:
@@ -224,11 +252,9 @@ class Collector:
 
     def _arcs(self) -> pd.DataFrame:
         path = self.dir / "arcs.parquet"
-        if path.is_file():
-            try:
-                return read_checked_table(path).to_pandas()
-            except (OSError, pa.ArrowException):
-                pass
+        cached = read_arcs(path)
+        if cached is not None:
+            return cached
         arcs = quasi_static_arcs(self.scenario.hand, self.scenario.seed)
         _write_table(path, arcs, {})
         return arcs

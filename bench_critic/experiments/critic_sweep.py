@@ -24,6 +24,7 @@ from bench_critic.data.store import take_fraction
 from bench_critic.executors import Executor
 from bench_critic.experiments import KINDS, Kind
 from bench_critic.scenario import Scenario
+from bench_critic.seeding import int_seed
 from bench_critic.tracking.rundir import RunDir
 from bench_critic.tracking.schemas import CRITIC_SWEEP
 from bench_critic.tracking.tables import write_table
@@ -60,7 +61,8 @@ def run_cell(cell: Cell) -> list[tuple]:
     episodes = take_fraction(setup.train_episodes, cell.fraction, sc.seed, f"critic_sweep:{cell.seed}")
     keep = np.isin(setup.train.episode, episodes)
     train = setup.train.subset(np.flatnonzero(keep))
-    ctx = critic_context(setup, sc, cell.cache_root, train, sc.seed + 1000 * cell.seed)
+    # The critics' own seed (hyperparameter subsample, MC-dropout masks): a named stream per seed of the study.
+    ctx = critic_context(setup, sc, cell.cache_root, train, int_seed(sc.seed, "critic_sweep", cell.seed))
     rows = []
     for name in cell.critics:
         critic = make_critic(name, ctx)

@@ -27,7 +27,7 @@ from bench_critic.models.evaluate import (
 )
 from bench_critic.models.fitting import failure_classifier, transition_model
 from bench_critic.scenario import Scenario
-from bench_critic.seeding import generator
+from bench_critic.seeding import generator, int_seed
 from bench_critic.tracking.rundir import RunDir
 from bench_critic.tracking.schemas import MODEL_SWEEP
 
@@ -74,8 +74,9 @@ def run_cell(cell: Cell) -> list[tuple]:
     episodes = take_fraction(model_eps, cell.fraction, sc.seed, f"model_sweep:{cell.seed}")
     if len(episodes) < 2:  # one for training, one for early stopping
         episodes = take_fraction(model_eps, min(1.0, 2 / len(model_eps)), sc.seed, f"model_sweep:{cell.seed}")
-    model = transition_model(dataset, data_key(sc), episodes, sc.models, sc.seed + 1000 * cell.seed, "single",
-                             cell.cache_root, name=f"model_sweep:{cell.seed}")
+    # Each seed of the study: its own named stream for the model's split and initialization.
+    model = transition_model(dataset, data_key(sc), episodes, sc.models, int_seed(sc.seed, "model_sweep", cell.seed),
+                             "single", cell.cache_root, name=f"model_sweep:{cell.seed}")
     held_out = dataset.subset(critic_eps)
     windows = _windows(sc, held_out)
     metrics = _metrics(lambda tr: model.predict(tr.states, tr.actions), model.rollout, held_out, windows,

@@ -15,6 +15,7 @@ from bench_critic.models.transition import (
     WEIGHTS,
     ModelFileError,
     check_batch,
+    meta_config,
     meta_dims,
     net_dims,
     read_meta,
@@ -53,7 +54,7 @@ class FailureClassifier:
     def load(cls, directory: str | Path) -> FailureClassifier:
         directory = Path(directory)
         meta = read_meta(directory, "classifier")
-        config = ClassifierConfig.model_validate(meta["config"])
+        config = meta_config(meta, ClassifierConfig)
         state_dim, action_dim = meta_dims(meta)
         net = mlp(state_dim + action_dim, 1, config.hidden, config.layers, config.dropout)
         try:

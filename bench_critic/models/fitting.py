@@ -16,6 +16,10 @@ from bench_critic.models.transition import ModelFileError, TransitionModel, fit_
 from bench_critic.seeding import generator, stream
 
 VARIANTS = ("single", "ensemble")
+# The version of the models this module fits (with models/train.py, transition.py, classifier.py, nets.py), part of
+# every model's cache key: bump when the output of this code changes (training, folding, the saved files), so that
+# no stale model is reused.
+FORMAT_VERSION = 1
 
 
 def train_val_split(episodes, val_fraction: float, seed: int, name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -29,34 +33,52 @@ def train_val_split(episodes, val_fraction: float, seed: int, name: str) -> tupl
 
 
 def model_key(data_key: str, episodes, what: dict, seed: int) -> str:
-    """Cache key of a model: the data, the exact episodes, the config, the seed and torch's release."""
-    return config_hash({"data": data_key, "episodes": [int(e) for e in np.asarray(episodes)],
+    """Cache key of a model: the data, the exact episodes, the config, the seed, torch's release and the format."""
+    return config_hash({"format": FORMAT_VERSION, "data": data_key, "episodes": [int(e) for e in np.asarray(episodes)],
                         "model": what, "seed": seed, "torch": torch.__version__})
 
 
+def _members(config: ModelsConfig, variant: str) -> tuple[int, bool]:
+    if variant not in VARIANTS:
+        raise ValueError(f"unknown transition variant {variant!r}; expected one of {', '.join(VARIANTS)}")
+    return ((config.ensemble.members, config.ensemble.bootstrap) if variant == "ensemble" else (1, False))
+
+
+def transition_key(data_key: str, episodes, config: ModelsConfig, seed: int, variant: str, name: str = "model") -> str:
+    """Cache key of ``transition_model``'s model."""
+    members, bootstrap = _members(config, variant)
+    what = {"kind": "transition", "variant": variant, "members": members, "bootstrap": bootstrap,
+            "config": config.transition.model_dump(mode="json"), "name": name}
+    return model_key(data_key, episodes, what, seed)
+
+
+def classifier_key(data_key: str, episodes, config: ModelsConfig, seed: int, name: str = "classifier") -> str:
+    """Cache key of ``failure_classifier``'s classifier."""
+    what = {"kind": "classifier", "config": config.classifier.model_dump(mode="json"), "name": name}
+    return model_key(data_key, episodes, what, seed)
+
+
 def _cached(cache_root: str | Path | None, key: str, load):
-    """(the model's cache directory or None, the loaded model or None if absent or corrupt)."""
+    """(the model's cache directory or None, the loaded model or None if absent or damaged)."""
     if not cache_root:
         return None, None
     directory = Path(cache_root) / "models" / key
     if (directory / "model.json").is_file():
         try:
-            return directory, load(directory)
+            model = load(directory)
         except ModelFileError:
-            pass  # corrupt: the caller refits and overwrites
+            return directory, None  # damaged: the caller refits and overwrites
+        # The key it was found under is the model's key (what the critic samples made with it are keyed by).
+        model.info = {**model.info, "key": key}
+        return directory, model
     return directory, None
 
 
 def transition_model(dataset: Dataset, data_key: str, episodes, config: ModelsConfig, seed: int, variant: str,
                      cache_root: str | Path | None, name: str = "model") -> TransitionModel:
     """The transition model of ``variant`` ('single' or 'ensemble') trained on ``episodes``, cached."""
-    if variant not in VARIANTS:
-        raise ValueError(f"unknown transition variant {variant!r}; expected one of {', '.join(VARIANTS)}")
-    members = config.ensemble.members if variant == "ensemble" else 1
-    bootstrap = variant == "ensemble" and config.ensemble.bootstrap
-    what = {"kind": "transition", "variant": variant, "members": members, "bootstrap": bootstrap,
-            "config": config.transition.model_dump(mode="json"), "name": name}
-    key = model_key(data_key, episodes, what, seed)
+    members, bootstrap = _members(config, variant)
+    key = transition_key(data_key, episodes, config, seed, variant, name)
     directory, cached = _cached(cache_root, key, TransitionModel.load)
     if cached is not None:
         return cached
@@ -74,8 +96,7 @@ def transition_model(dataset: Dataset, data_key: str, episodes, config: ModelsCo
 def failure_classifier(dataset: Dataset, data_key: str, episodes, config: ModelsConfig, seed: int,
                        cache_root: str | Path | None, name: str = "classifier") -> FailureClassifier:
     """The failure classifier trained on all transitions of ``episodes`` (failures included), cached."""
-    what = {"kind": "classifier", "config": config.classifier.model_dump(mode="json"), "name": name}
-    key = model_key(data_key, episodes, what, seed)
+    key = classifier_key(data_key, episodes, config, seed, name)
     directory, cached = _cached(cache_root, key, FailureClassifier.load)
     if cached is not None:
         return cached

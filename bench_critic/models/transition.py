@@ -8,12 +8,13 @@ Both expose their spread for the self-uncertainty baselines.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 import torch
+from pydantic import BaseModel, ValidationError
 from torch import nn
 
 from bench_critic.hand.spec import TWO_FINGER_SPEC
@@ -22,10 +23,11 @@ from bench_critic.models.nets import fold, mlp
 from bench_critic.models.train import TrainResult, train
 from bench_critic.seeding import child_seed
 from bench_critic.standardize import NETWORK_FIT, Standardizer
-from bench_critic.tracking.atomic import atomic_write, atomic_write_json, sha256_file
+from bench_critic.tracking.atomic import atomic_write, atomic_write_json, read_json_object, sha256_file
 
 WEIGHTS = "weights.pt"
 META = "model.json"
+Config = TypeVar("Config", bound=BaseModel)
 
 
 class ModelFileError(ValueError):
@@ -54,10 +56,32 @@ def net_dims(net: nn.Module) -> tuple[int, int]:
     return linears[0].in_features, linears[-1].out_features
 
 
+def meta_int(meta: dict, field: str, default: int | None = None) -> int:
+    """A positive integer field of a saved model's description; ``ModelFileError`` if absent (without a default)
+    or not a positive integer."""
+    value = meta.get(field, default)
+    if value is None:
+        raise ModelFileError(f"{META}: field {field!r} missing")
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ModelFileError(f"{META}: field {field!r} must be a positive integer, got {value!r}")
+    return value
+
+
 def meta_dims(meta: dict) -> tuple[int, int]:
     """(state, action) sizes a saved model describes (files from before the spec: the two-finger hand's)."""
-    return (int(meta.get("state_dim", TWO_FINGER_SPEC.state_dim)),
-            int(meta.get("action_dim", TWO_FINGER_SPEC.action_dim)))
+    return meta_int(meta, "state_dim", TWO_FINGER_SPEC.state_dim), meta_int(meta, "action_dim",
+                                                                             TWO_FINGER_SPEC.action_dim)
+
+
+def meta_config(meta: dict, config: type[Config]) -> Config:
+    """The network config a saved model describes; ``ModelFileError`` (one line) if it does not validate."""
+    try:
+        return config.model_validate(meta["config"])
+    except ValidationError as err:
+        first = err.errors()[0]
+        where = ".".join(str(p) for p in first["loc"]) or "config"
+        raise ModelFileError(f"{META}: invalid config ({where}: {first['msg']}; {err.error_count()} error(s))"
+                             ) from None
 
 
 def torch_seed(seq: np.random.SeedSequence) -> int:
@@ -186,11 +210,12 @@ class TransitionModel:
         """Load a saved model; a missing, corrupt or mismatched file raises ``ModelFileError``."""
         directory = Path(directory)
         meta = read_meta(directory, "transition")
-        config = TransitionConfig.model_validate(meta["config"])
-        state = read_weights(directory, meta)
+        config = meta_config(meta, TransitionConfig)
+        members = meta_int(meta, "members")
         state_dim, action_dim = meta_dims(meta)
+        state = read_weights(directory, meta)
         nets = []
-        for m in range(int(meta["members"])):
+        for m in range(members):
             net = mlp(state_dim + action_dim, state_dim, config.hidden, config.layers, config.dropout)
             prefix = f"m{m}."
             try:
@@ -210,13 +235,19 @@ def save_weights(directory: Path, state: dict[str, torch.Tensor], meta: dict) ->
 
 
 def read_meta(directory: Path, kind: str) -> dict:
+    """A saved model's description, checked for the fields every model has; ``ModelFileError`` otherwise."""
     path = directory / META
     try:
-        meta = json.loads(path.read_text())
-    except (OSError, ValueError) as err:
-        raise ModelFileError(f"{path}: cannot read the model description ({err})") from None
+        meta = read_json_object(path, "model description")
+    except ValueError as err:
+        raise ModelFileError(f"{path}: {err}") from None
     if meta.get("kind") != kind:
         raise ModelFileError(f"{path}: expected a saved {kind} model, found {meta.get('kind')!r}")
+    missing = [f for f in ("config", "sha256") if f not in meta]
+    if missing:
+        raise ModelFileError(f"{path}: field(s) {', '.join(map(repr, missing))} missing")
+    if not isinstance(meta.get("info", {}), dict):
+        raise ModelFileError(f"{path}: field 'info' must be an object, got {type(meta['info']).__name__}")
     return meta
 
 
@@ -227,9 +258,13 @@ def read_weights(directory: Path, meta: dict) -> dict[str, torch.Tensor]:
     if sha256_file(path) != meta.get("sha256"):
         raise ModelFileError(f"{path}: checksum mismatch: the weights file is corrupt or was replaced")
     try:
-        return torch.load(path, weights_only=True)
+        state = torch.load(path, weights_only=True)
     except Exception as err:  # torch raises several types for a damaged archive
-        raise ModelFileError(f"{path}: not a readable weights file ({type(err).__name__}: {err})") from None
+        raise ModelFileError(f"{path}: not a readable weights file ({type(err).__name__}: "
+                             f"{' '.join(str(err).split())})") from None
+    if not (isinstance(state, dict) and all(isinstance(v, torch.Tensor) for v in state.values())):
+        raise ModelFileError(f"{path}: not a dict of tensors (a {type(state).__name__})")
+    return state
 
 
 # ---------------------------------------------------------------------- fitting

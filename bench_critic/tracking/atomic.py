@@ -51,6 +51,8 @@ def remove_stale_temporaries(directory: str | Path) -> int:
     """Delete temporary files that a killed writer left in ``directory``; return how many."""
     n = 0
     for leftover in Path(directory).glob(f".*{TMP_SUFFIX}"):
+        if leftover.is_dir():
+            continue  # not a writer's temporary (those are files)
         leftover.unlink(missing_ok=True)
         n += 1
     return n
@@ -64,6 +66,17 @@ def atomic_write_text(path: str | Path, text: str) -> Path:
 def atomic_write_json(path: str | Path, obj: Any) -> Path:
     """Write ``obj`` as indented JSON to ``path`` atomically."""
     return atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=True) + "\n")
+
+
+def read_json_object(path: str | Path, what: str) -> dict:
+    """The JSON object stored in ``path``; ``ValueError`` with a one-line reason naming ``what`` it should be."""
+    try:
+        obj = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as err:
+        raise ValueError(f"cannot read the {what} ({' '.join(str(err).split())})") from None
+    if not isinstance(obj, dict):
+        raise ValueError(f"not a {what} (a JSON {type(obj).__name__}, not an object)")
+    return obj
 
 
 def sha256_file(path: str | Path) -> str:

@@ -1,15 +1,18 @@
 """The artifact cache (``bench-critic cache ls | verify | gc``): what is stored, whether it is intact, cleanup.
 
-Layout under the cache root, every entry named by the hash of exactly what determines it:
+Layout under the cache root, every entry named by the hash of exactly what determines it (the producing
+code's ``FORMAT_VERSION`` included):
 ``episodes/<data key>/`` (one parquet per episode, the consolidated ``dataset-N.parquet`` with its
 checksum in ``dataset-N.json``), ``models/<model key>/`` (``model.json`` + ``weights.pt``: transition
 models, ensembles and classifiers) and ``critic_data/<key>.npz`` (Algorithm 1 samples). A corrupt or
-partial entry is never used (each loader checks it and rebuilds); ``verify`` runs the same checks.
+partial entry is never used (each loader checks it and rebuilds); ``verify`` runs the same checks and
+reports what is wrong, one line per problem, without ever raising.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import time
 from dataclasses import dataclass
@@ -34,6 +37,19 @@ class Entry:
                 "modified_utc": time.strftime("%Y-%m-%d %H:%M", time.gmtime(self.modified))}
 
 
+def _one_line(text) -> str:
+    return " ".join(str(text).split())
+
+
+def _stat(path: Path) -> tuple[int, float]:
+    """(size, mtime) of a file, zeros if it vanished meanwhile (a concurrent gc or writer)."""
+    try:
+        st = path.stat()
+    except OSError:
+        return 0, 0.0
+    return st.st_size, st.st_mtime
+
+
 def _files(path: Path) -> list[Path]:
     return [path] if path.is_file() else sorted(p for p in path.rglob("*") if p.is_file())
 
@@ -47,60 +63,83 @@ def entries(root: str | Path) -> list[Entry]:
         if not base.is_dir():
             continue
         for path in sorted(base.iterdir()):
-            files = _files(path)
+            stats = [_stat(f) for f in _files(path)]
             key = path.stem if path.is_file() else path.name
-            out.append(Entry(kind, key, path, sum(f.stat().st_size for f in files), len(files),
-                             max((f.stat().st_mtime for f in files), default=path.stat().st_mtime)))
+            out.append(Entry(kind, key, path, sum(s for s, _ in stats), len(stats),
+                             max((m for _, m in stats), default=_stat(path)[1])))
     return out
 
 
 def _verify_episodes(path: Path) -> list[str]:
-    from bench_critic.data.store import read_episode
+    from bench_critic.data.store import read_arcs, read_dataset_meta, read_episode
 
+    if not path.is_dir():
+        return [f"{path.name}: not a directory of episode files"]
     problems = []
     for meta_path in sorted(path.glob("dataset-*.json")):
         table = meta_path.with_suffix(".parquet")
         try:
-            expected = json.loads(meta_path.read_text()).get("sha256")
-        except (OSError, ValueError) as err:
-            problems.append(f"{meta_path.name}: unreadable ({err})")
+            expected = read_dataset_meta(meta_path)["sha256"]
+        except ValueError as err:
+            problems.append(f"{meta_path.name}: {err}")
             continue
         if not table.is_file():
             problems.append(f"{table.name}: missing (its {meta_path.name} exists)")
-        elif sha256_file(table) != expected:
+            continue
+        try:
+            actual = sha256_file(table)
+        except OSError as err:
+            problems.append(f"{table.name}: unreadable ({_one_line(err)})")
+            continue
+        if actual != expected:
             problems.append(f"{table.name}: sha256 differs from {meta_path.name}")
     for ep in sorted(path.glob("ep_*.parquet")):
-        if read_episode(ep, int(ep.stem.split("_")[1])) is None:
+        index = ep.stem.split("_", 1)[1]
+        if not index.isdigit():
+            problems.append(f"{ep.name}: not an episode file name (ep_<index>.parquet)")
+        elif read_episode(ep, int(index)) is None:
             problems.append(f"{ep.name}: corrupt or partial")
+    arcs = path / "arcs.parquet"
+    if arcs.exists() and read_arcs(arcs) is None:
+        problems.append(f"{arcs.name}: corrupt or partial")
     return problems
 
 
 def _verify_model(path: Path) -> list[str]:
     from bench_critic.models.classifier import FailureClassifier
-    from bench_critic.models.transition import ModelFileError, TransitionModel
+    from bench_critic.models.transition import META, ModelFileError, TransitionModel
 
+    if not path.is_dir():
+        return [f"{path.name}: not a model directory"]
     try:
-        kind = json.loads((path / "model.json").read_text()).get("kind")
-    except (OSError, ValueError) as err:
-        return [f"model.json: unreadable ({err})"]
+        kind = json.loads((path / META).read_text()).get("kind")
+    except (OSError, ValueError, AttributeError):
+        kind = None  # the loader says what is wrong with the file
     loader = FailureClassifier.load if kind == "classifier" else TransitionModel.load
     try:
         loader(path)
     except ModelFileError as err:
-        return [str(err)]
+        return [_one_line(str(err).replace(f"{path}{os.sep}", ""))]
     return []
 
 
 def _verify_critic_data(path: Path) -> list[str]:
-    from bench_critic.critics.setup import load_samples
+    from bench_critic.critics.setup import SamplesFileError, read_samples
 
-    return [] if load_samples(path) is not None else [f"{path.name}: corrupt or partial"]
+    try:
+        read_samples(path)
+    except SamplesFileError as err:
+        return [f"{path.name}: {err}"]
+    return []
 
 
 def verify(entry: Entry) -> list[str]:
-    """What is wrong with ``entry`` (empty when intact)."""
+    """What is wrong with ``entry`` (empty when intact), one line per problem; never raises for a damaged entry."""
     check = {"episodes": _verify_episodes, "models": _verify_model, "critic_data": _verify_critic_data}[entry.kind]
-    return check(entry.path)
+    try:
+        return check(entry.path)
+    except Exception as err:  # a damage no check foresaw is still a damaged entry, never a traceback
+        return [f"{entry.path.name}: unreadable ({type(err).__name__}: {_one_line(err)})"]
 
 
 def remove(entry: Entry) -> None:
