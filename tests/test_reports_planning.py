@@ -230,11 +230,12 @@ def test_zero_solved_cell_keeps_its_row_and_panel(tmp_path):
 def test_report_files_table1_and_tex(tmp_path):
     run = _run_dir(tmp_path / "run")
     md = write_planning_report(run)
-    for name in ("summary.parquet", "summary.csv", "table1.md", "table1.csv", "table1.tex", "plans.png",
-                 "success.png", "report.md"):
+    for name in ("summary.parquet", "summary.csv", "summary.tex", "table1.md", "table1.csv", "table1.tex",
+                 "plans.png", "plans.pdf", "success.png", "success.pdf", "report.md"):
         assert (run / name).exists(), name
-    for name in ("plans.png", "success.png"):
-        assert (run / name).read_bytes()[:4] == b"\x89PNG"
+    for name in ("plans", "success"):
+        assert (run / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
+        assert (run / f"{name}.pdf").read_bytes()[:5] == b"%PDF-"
     assert not list(run.glob(".*.tmp"))
     assert (run / "report.md").read_text() == md
     assert md.startswith("# Planning with competency-aware cost: random_goals (quick profile)")
@@ -268,13 +269,24 @@ def test_report_files_table1_and_tex(tmp_path):
     assert tex.count("{") == tex.count("}")
     body = [line for line in tex.splitlines() if line.endswith(r"\\")]
     assert len(body) == 2 + 10 and all(line.count(" & ") == 4 for line in body[1:])
-    assert r"\multicolumn{2}{c|}{0}" in tex and r"\multicolumn{2}{c}{1}" in tex
+    assert body[0] == r" & \multicolumn{2}{c}{goal 0} & \multicolumn{2}{c}{goal 1} \\"
+    assert body[1] == r"quantity & STANDARD & H-CRITIC & STANDARD & H-CRITIC \\"
+    assert r"\cmidrule(lr){2-3} \cmidrule(lr){4-5}" in tex and r"\hline" not in tex
+    assert [line for line in tex.splitlines() if line.endswith("rule")] == [r"\toprule", r"\midrule", r"\bottomrule"]
+    assert r"RMSE (mm), successful rollouts & -- & " in tex and "NA" not in tex  # NaN as --
+    summary_tex = (run / "summary.tex").read_text()
+    assert r"\multicolumn{3}{c}{path length (mm)}" in summary_tex
+    assert r"\multicolumn{5}{c}{rollout success rate (\%)}" in summary_tex
+    assert r"0 & STANDARD & 2 & 2 & 115.0 & " in summary_tex  # path lengths to one decimal, as in Table I
+    assert r"\multicolumn{3}{c}{success - baseline (points)}" in (run / "paired.tex").read_text()
 
     # rebuilt from the stored tables alone, identically
-    for name in ("report.md", "summary.csv", "table1.tex"):
+    built = {name: (run / name).read_bytes() for name in ("summary.tex", "paired.tex", "plans.pdf", "success.pdf")}
+    for name in ("report.md", "summary.csv", "table1.tex", *built):
         (run / name).unlink()
     assert write_planning_report(run) == md
     assert (run / "table1.tex").read_text() == tex
+    assert {name: (run / name).read_bytes() for name in built} == built
 
 
 def test_tex_escapes_special_characters(tmp_path):
@@ -286,13 +298,13 @@ def test_tex_escapes_special_characters(tmp_path):
     assert json.loads((run / "problem.json").read_text())["problems"][0]["goal"] == 0
 
 
-def test_latex_tabular_of_a_summary_table():
-    from bench_critic.reports.latex import latex_tabular
+def test_latex_table_of_a_summary_table():
+    from bench_critic.reports.latex import latex_table
 
     table = pd.DataFrame({"critic": ["H-CRITIC", "a_b&c"], "rate %": [12.3456, float("nan")], "n": [3, 4]})
-    tex = latex_tabular(table)
-    assert tex.count(r"\begin{tabular}{lll}") == 1 and tex.count(r"\end{tabular}") == 1
-    assert r"rate \% & n \\" in tex and r"a\_b\&c & NA & 4 \\" in tex and "H-CRITIC & 12.35 & 3" in tex
+    tex = latex_table(table)
+    assert tex.count(r"\begin{tabular}{lrr}") == 1 and tex.count(r"\end{tabular}") == 1
+    assert r"rate \% & n \\" in tex and r"a\_b\&c & -- & 4 \\" in tex and "H-CRITIC & 12.35 & 3" in tex
 
 
 def test_paired_difference_against_a_brute_force_sign_flip_test():

@@ -36,7 +36,7 @@ def collection_summary(dataset: Dataset, stats: dict) -> dict:
 def write_collection_report(dataset: Dataset, arcs: pd.DataFrame, stats: dict, out: str | Path,
                             command: str, scenario: str, seed: int, executor: str = "",
                             instrument: dict | None = None) -> str:
-    """Write summary.md, summary.json and workspace.png into ``out``; return the markdown.
+    """Write summary.md, summary.json and workspace.png (and its PDF twin) into ``out``; return the markdown.
 
     ``instrument`` holds the measurements of ``bench_critic.evaluation.instrument.measure``.
     """

@@ -1,5 +1,5 @@
 """What every report shares: its header (title, command, provenance, the instrument line), writing the
-markdown, saving a figure, formatting numbers and intervals for the tables."""
+markdown, saving a figure (PNG and its PDF twin), formatting numbers and intervals for the tables."""
 
 from __future__ import annotations
 
@@ -36,9 +36,22 @@ def write_report(run_dir: Path, lines: list[str]) -> str:
     return md
 
 
+# No creation date in the PDF, so a rebuilt figure is byte-identical (the PNG carries none anyway).
+PDF_METADATA = {"CreationDate": None}
+# TrueType fonts in the PDF (Type 3, matplotlib's default, is refused by IEEE PDF eXpress and others);
+# the DPI is that of any rasterized artist in it.
+PDF_RC = {"pdf.fonttype": 42}
+PDF_DPI = 300
+
+
 def save_fig(fig, path: Path) -> Path:
-    """Save ``fig`` as a PNG at ``path`` (atomically, 110 dpi), close it and return ``path``."""
+    """Save ``fig`` as a PNG at ``path`` (110 dpi) and as a PDF twin beside it (``path`` with ``.pdf``), each
+    atomically; close the figure and return ``path``. The PNG is saved first, as it was before the twin."""
+    path = Path(path)
     out = atomic_write(path, lambda p: fig.savefig(p, dpi=110, format="png"))
+    with matplotlib.rc_context(PDF_RC):
+        atomic_write(path.with_suffix(".pdf"),
+                     lambda p: fig.savefig(p, dpi=PDF_DPI, format="pdf", metadata=PDF_METADATA))
     plt.close(fig)
     return out
 

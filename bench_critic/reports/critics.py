@@ -21,6 +21,24 @@ from bench_critic.tracking.tables import read_table  # noqa: E402
 # Critic-sweep metrics that cannot be negative (errors): their intervals stop at 0.
 NON_NEGATIVE = ("mae_own_target", "mae_future", "mean_actual_future")
 
+# The tables' LaTeX twins: grouped headers, numbers to the markdown's digits.
+_MEAN_CI = "mean, 95 % t interval over seeds"
+SWEEP_HEADERS = {"critic": "critic", "fraction": "% of critic episodes", "metric": "metric", "n_seeds": "seeds",
+                 "mean": (_MEAN_CI, "mean"), "ci_low": (_MEAN_CI, "low"), "ci_high": (_MEAN_CI, "high"),
+                 "train_samples": "samples"}
+SWEEP_FORMATS = {"fraction": lambda f: f"{100 * f:g}", "mean": "{:.3f}", "ci_low": "{:.3f}", "ci_high": "{:.3f}"}
+CALIBRATION_HEADERS = {"critic": "critic", "spearman_future": ("future error", "Spearman"),
+                       "mae_future": ("future error", "MAE (mm)"), "spearman_own_target": ("own target", "Spearman"),
+                       "mae_own_target": ("own target", "MAE (mm)"), "mean_predicted": "mean predicted (mm)",
+                       "mean_actual_future": "mean actual future error (mm)"}
+K_HEADERS = {"critic": "critic", "k": "K", "mae_own_target": ("own target", "MAE (mm)"),
+             "spearman_own_target": ("own target", "Spearman"), "spearman_future": ("future error", "Spearman")}
+CHANGES_HEADERS = {"segment": "segment", "changes": "changes", "n": "samples",
+                   "mean_error_mm": ("error (mm), mean and 95 % t interval", "mean"),
+                   "ci_low": ("error (mm), mean and 95 % t interval", "low"),
+                   "ci_high": ("error (mm), mean and 95 % t interval", "high"), "mean_steps": "mean n"}
+CHANGES_FORMATS = {"mean_error_mm": "{:.3f}", "ci_low": "{:.3f}", "ci_high": "{:.3f}", "mean_steps": "{:.1f}"}
+
 
 def write_critic_sweep_report(run_dir: str | Path) -> str:
     """Fig. 3 (critic error vs its data) and the calibration table of every critic."""
@@ -36,7 +54,7 @@ def write_critic_sweep_report(run_dir: str | Path) -> str:
         rows.append({"critic": critic, "fraction": fraction, "metric": metric, "n_seeds": n, "mean": mean,
                      "ci_low": lo, "ci_high": hi, "train_samples": int(g["train_samples"].median())})
     summary = pd.DataFrame(rows)
-    write_report_table(summary, run_dir / "summary")
+    write_report_table(summary, run_dir / "summary", SWEEP_HEADERS, SWEEP_FORMATS)
 
     fig, ax = plt.subplots(figsize=(7, 4.6), constrained_layout=True)
     for critic in study["critics"]:
@@ -51,7 +69,8 @@ def write_critic_sweep_report(run_dir: str | Path) -> str:
 
     calib = table[(table["fraction"] == 1.0) & (table["seed"] == 0)]
     cal = calib.pivot_table(index="critic", columns="metric", values="value").reindex(study["calibration"])
-    write_report_table(cal.reset_index(), run_dir / "calibration")
+    write_report_table(cal.reset_index(), run_dir / "calibration", CALIBRATION_HEADERS,
+                       {m: "{:.3f}" for m in cal.columns})
     lines = report_header(manifest, "Critic data-size study and calibration", run_dir)
     lines += ["Fig. 3: each critic's mean absolute error against its own target (the error it is fitted to: the "
               "future rollout error, or future + history error for the paper's H-CRITIC and EXACT-GP) on samples "
@@ -80,7 +99,8 @@ def write_critic_sweep_report(run_dir: str | Path) -> str:
         k_rows = k_rows.assign(k=k_rows["metric"].str.split(":").str[0].str[1:].astype(int),
                                what=k_rows["metric"].str.split(":").str[1])
         kt = k_rows.pivot_table(index=["critic", "k"], columns="what", values="value").reset_index()
-        write_report_table(kt, run_dir / "k_sweep")
+        write_report_table(kt, run_dir / "k_sweep", K_HEADERS,
+                           {m: "{:.3f}" for m in kt.columns if m not in ("critic", "k")})
         lines += ["", "Neighbours per query (K) for the local-GP critics, same hyperparameters, all critic data, "
                   "seed 0 (the authors tried 100, 5 and 2 and ended at 3):", "",
                   "| critic | K | MAE own target (mm) | Spearman own target | Spearman future error |",
@@ -118,7 +138,7 @@ def write_action_changes_report(run_dir: str | Path) -> str:
     manifest = read_manifest(run_dir)
     table = read_table(run_dir / "samples", ACTION_CHANGES)
     summary = changes_summary(table)
-    write_report_table(summary, run_dir / "summary")
+    write_report_table(summary, run_dir / "summary", CHANGES_HEADERS, CHANGES_FORMATS)
     fig, ax = plt.subplots(figsize=(7, 4.6), constrained_layout=True)
     for segment, label in (("future", "future segment (n steps)"), ("history", "past segment (n_h steps)")):
         s = summary[(summary["segment"] == segment) & (summary["n"] >= 20)]

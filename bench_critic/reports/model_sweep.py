@@ -17,6 +17,13 @@ from bench_critic.tracking.rundir import read_manifest  # noqa: E402
 from bench_critic.tracking.schemas import MODEL_SWEEP  # noqa: E402
 from bench_critic.tracking.tables import read_table  # noqa: E402
 
+# The summary's LaTeX twin: grouped headers, numbers to the markdown's digits.
+_MEAN_CI = "mean, 95 % t interval over seeds"
+SUMMARY_HEADERS = {"fraction": "% of H_model", "metric": "metric", "n_seeds": "seeds", "mean": (_MEAN_CI, "mean"),
+                   "ci_low": (_MEAN_CI, "low"), "ci_high": (_MEAN_CI, "high"),
+                   "episodes": ("training data", "episodes"), "transitions": ("training data", "transitions")}
+SUMMARY_FORMATS = {"fraction": lambda f: f"{100 * f:g}", "mean": "{:.3f}", "ci_low": "{:.3f}", "ci_high": "{:.3f}"}
+
 
 def summarize(table: pd.DataFrame) -> pd.DataFrame:
     """Mean and 95 % t interval over seeds per (fraction, metric) for the model rows."""
@@ -31,43 +38,41 @@ def summarize(table: pd.DataFrame) -> pd.DataFrame:
 
 
 def write_model_sweep_report(run_dir: str | Path) -> str:
-    """Write summary.csv/.parquet, fig2a.png and report.md into ``run_dir``; return the markdown."""
+    """Write summary.csv/.parquet/.tex, fig2a.png (and .pdf) and report.md into ``run_dir``; return the markdown."""
     run_dir = Path(run_dir)
     manifest = read_manifest(run_dir)
     table = read_table(run_dir / "sweep", MODEL_SWEEP)
     summary = summarize(table)
-    write_report_table(summary, run_dir / "summary")
+    write_report_table(summary, run_dir / "summary", SUMMARY_HEADERS, SUMMARY_FORMATS)
     baselines = table[~table["predictor"].isin(["model", "classifier"])]
     classifier = table[table["predictor"] == "classifier"]
     metrics = [m for m in summary["metric"].unique() if m.startswith("rollout_rmse_mm_h")]
     metrics = sorted(metrics, key=lambda m: int(m.rsplit("h", 1)[1]))
 
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.6), constrained_layout=True)
-    ax = axes[0]
-    for metric, label in (("one_step_rmse_position_mm", "position (mm)"), ("one_step_rmse_load_left_n",
-                                                                            "left load (N)")):
+    # One unit per axis: the one-step errors in mm and in N each get their own panel.
+    fig, axes = plt.subplots(1, 3, figsize=(16, 4.6), constrained_layout=True)
+    for ax, metric, label in ((axes[0], "one_step_rmse_position_mm", "one-step position RMSE (mm)"),
+                              (axes[1], "one_step_rmse_load_left_n", "one-step left-load RMSE (N)")):
         s = summary[summary["metric"] == metric]
-        ax.plot(100 * s["fraction"], s["mean"], "o-", label=f"model, {label}")
+        ax.plot(100 * s["fraction"], s["mean"], "o-", label="model")
         ax.fill_between(100 * s["fraction"], s["ci_low"], s["ci_high"], alpha=0.25)
         for name, g in baselines[baselines["metric"] == metric].groupby("predictor"):
             ax.axhline(g["value"].iloc[0], ls="--", lw=1, color="grey")
-            ax.annotate(f"{name}, {label}", (100 * summary["fraction"].min(), g["value"].iloc[0]), fontsize=7,
-                        va="bottom", color="grey")
-    ax.set_xscale("log")
-    ax.set_xlabel("% of H_model episodes used for training")
-    ax.set_ylabel("one-step RMSE on held-out episodes")
-    ax.set_title("one-step error vs data (mean, 95% CI over seeds)")
-    ax.legend(fontsize=8)
-    ax = axes[1]
+            ax.annotate(name, (100 * summary["fraction"].min(), g["value"].iloc[0]), fontsize=7, va="bottom",
+                        color="grey")
+        ax.set_ylabel(f"{label} on held-out episodes")
+        ax.set_title(f"{label.split(' RMSE')[0]} error vs data")
     for metric in metrics:
         s = summary[summary["metric"] == metric]
-        ax.plot(100 * s["fraction"], s["mean"], "o-", label=f"horizon {metric.rsplit('h', 1)[1]} steps")
-        ax.fill_between(100 * s["fraction"], s["ci_low"], s["ci_high"], alpha=0.2)
-    ax.set_xscale("log")
-    ax.set_xlabel("% of H_model episodes used for training")
-    ax.set_ylabel("open-loop position RMSE (mm)")
-    ax.set_title("open-loop error vs data (paper Fig. 2a)")
-    ax.legend(fontsize=8)
+        axes[2].plot(100 * s["fraction"], s["mean"], "o-", label=f"horizon {metric.rsplit('h', 1)[1]} steps")
+        axes[2].fill_between(100 * s["fraction"], s["ci_low"], s["ci_high"], alpha=0.2)
+    axes[2].set_ylabel("open-loop position RMSE (mm)")
+    axes[2].set_title("open-loop error vs data")
+    for ax in axes:
+        ax.set_xscale("log")
+        ax.set_xlabel("% of H_model episodes used for training")
+        ax.legend(fontsize=8)
+    fig.suptitle("model error vs its training data (paper Fig. 2a; mean and 95 % t interval over seeds)")
     save_fig(fig, run_dir / "fig2a.png")
 
     def fmt(r):

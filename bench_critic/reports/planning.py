@@ -3,8 +3,8 @@
 Inputs in the run directory: ``manifest.json``, the tables ``plans`` (one row per plan), ``rollouts`` (one
 row per open-loop rollout of a solved plan) and ``paths`` (planned and rolled-out object positions), and
 ``problem.json`` (start, goal, obstacles and workspace mask per goal). Unsolved plans have no rollouts and
-no paths. Outputs: ``summary`` (parquet + csv), ``table1.md/.csv/.tex``, ``plans.png``, ``success.png`` and
-``report.md``.
+no paths. Outputs: ``summary`` and ``paired`` (parquet + csv + tex), ``table1.md/.csv/.tex``, ``plans.png``,
+``success.png`` (each with its PDF twin) and ``report.md``.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from bench_critic.reports.common import fmt_interval, fmt_number, report_header, save_fig, write_report
-from bench_critic.reports.latex import tex_escape, write_report_table
+from bench_critic.reports.latex import write_latex, write_report_table
 from bench_critic.reports.planning_figures import plans_figure, success_figure
 from bench_critic.reports.planning_stats import (
     convergence_bullet,
@@ -65,20 +65,49 @@ def _table1_markdown(summary: pd.DataFrame) -> list[str]:
     return lines
 
 
-def table1_tex(summary: pd.DataFrame) -> str:
-    """Table I as a plain LaTeX tabular: goals as column groups, variants below, one row per quantity."""
-    goals = list(dict.fromkeys(int(g) for g in summary["goal"]))
-    widths = [int((summary["goal"] == g).sum()) for g in goals]
-    spec = "l" + "".join("|" + "c" * w for w in widths)
-    head = ["Goal"] + [rf"\multicolumn{{{w}}}{{c{'|' if i < len(goals) - 1 else ''}}}{{{tex_escape(g)}}}"
-                       for i, (g, w) in enumerate(zip(goals, widths, strict=True))]
-    lines = [rf"\begin{{tabular}}{{{spec}}}", r"\hline", " & ".join(head) + r" \\",
-             " & ".join(["Variant", *(tex_escape(v) for v in summary["variant"])]) + r" \\", r"\hline"]
-    for name, fmt in TABLE_ROWS:
-        cells = [tex_escape(name), *(tex_escape(fmt(r)) for _, r in summary.iterrows())]
-        lines.append(" & ".join(cells) + r" \\")
-    lines += [r"\hline", r"\end{tabular}", ""]
-    return "\n".join(lines)
+def write_table1_tex(summary: pd.DataFrame, path: str | Path) -> Path:
+    """Table I as LaTeX (:func:`write_latex`): the goals as column groups over their variants, one row per
+    quantity, cells as in the markdown (``--`` where the markdown says NA)."""
+    table = table1(summary)
+    headers = {"quantity": "quantity", **{f"goal {r['goal']}: {r['variant']}": (f"goal {r['goal']}", str(r["variant"]))
+                                          for _, r in summary.iterrows()}}
+    return write_latex(table.mask(table == "NA"), path, headers, column_format="l" + "c" * (len(table.columns) - 1))
+
+
+# The summary's LaTeX twin: grouped headers, numbers to the markdown's digits.
+_CI = ("CI low", "CI high")
+SUMMARY_HEADERS = {
+    "goal": "goal", "variant": "variant", "n_plans": ("plans", "n"), "n_solved": ("plans", "solved"),
+    "path_length_mm": ("path length (mm)", "mean"), "path_length_ci_low": ("path length (mm)", _CI[0]),
+    "path_length_ci_high": ("path length (mm)", _CI[1]),
+    "n_rollouts": ("rollouts", "n"), "n_success": ("rollouts", "successful"),
+    "success_rate_pct": ("rollout success rate (%)", "rate"),
+    "success_ci_low": ("rollout success rate (%)", "Wilson low"),
+    "success_ci_high": ("rollout success rate (%)", "Wilson high"),
+    "success_plan_ci_low": ("rollout success rate (%)", "plans low"),
+    "success_plan_ci_high": ("rollout success rate (%)", "plans high"),
+    "rmse_mm": ("RMSE (mm), successful rollouts", "mean"), "rmse_ci_low": ("RMSE (mm), successful rollouts", _CI[0]),
+    "rmse_ci_high": ("RMSE (mm), successful rollouts", _CI[1]), "n_rmse": ("RMSE (mm), successful rollouts", "n"),
+    "rmse_all_mm": ("RMSE (mm), successful rollouts", "all rollouts"),
+    "median_time_to_first_s": ("median", "first solution (s)"), "median_plan_time_s": ("median", "plan time (s)"),
+    "median_iterations": ("median", "iterations"),
+    **{f"n_{o}": ("failed rollouts", o.replace("_", " ")) for o in FAILURES},
+    "n_other_failure": ("failed rollouts", "other"), "n_missing_rmse": "no RMSE",
+}
+SUMMARY_FORMATS = {
+    **dict.fromkeys(["path_length_mm", "path_length_ci_low", "path_length_ci_high", "success_rate_pct",
+                     "success_ci_low", "success_ci_high", "success_plan_ci_low", "success_plan_ci_high"], "{:.1f}"),
+    **dict.fromkeys(["rmse_mm", "rmse_ci_low", "rmse_ci_high", "rmse_all_mm", "median_time_to_first_s",
+                     "median_plan_time_s"], "{:.2f}"),
+    "median_iterations": "{:.0f}",
+}
+PAIRED_HEADERS = {"variant": "variant", "baseline": "baseline", "n_pairs": "pairs",
+                  "success_diff_pts": ("success - baseline (points)", "mean"),
+                  "ci_low_pts": ("success - baseline (points)", _CI[0]),
+                  "ci_high_pts": ("success - baseline (points)", _CI[1]), "p_value": "p",
+                  "plans_for_power": "pairs for 80 % power", "decided": "decided at 5 %"}
+PAIRED_FORMATS = {"success_diff_pts": "{:.1f}", "ci_low_pts": "{:.1f}", "ci_high_pts": "{:.1f}", "p_value": "{:.3f}",
+                  "plans_for_power": "{:.0f}", "decided": lambda d: "yes" if d else "no"}
 
 
 # --- report -------------------------------------------------------------------------------------------------
@@ -163,8 +192,8 @@ def _caveats(summary: pd.DataFrame, plans: pd.DataFrame, rollouts: pd.DataFrame)
 
 
 def write_planning_report(run_dir: str | Path) -> str:
-    """Write summary, table1.md/.csv/.tex, plans.png, success.png and report.md into ``run_dir``; return the
-    markdown."""
+    """Write summary, paired, table1.md/.csv/.tex, plans.png/.pdf, success.png/.pdf and report.md into
+    ``run_dir``; return the markdown."""
     run_dir = Path(run_dir)
     manifest = read_manifest(run_dir)
     plans = read_table(run_dir / "plans", PLANS)
@@ -172,10 +201,10 @@ def write_planning_report(run_dir: str | Path) -> str:
     paths = read_table(run_dir / "paths", PATHS)
     problems = read_problems(run_dir)
     summary = plan_summary(plans, rollouts, seed=int(manifest.get("seed", 0)))
-    write_report_table(summary, run_dir / "summary")
+    write_report_table(summary, run_dir / "summary", SUMMARY_HEADERS, SUMMARY_FORMATS)
     table = table1(summary)
     atomic_write(run_dir / "table1.csv", lambda p: table.to_csv(p, index=False))
-    atomic_write_text(run_dir / "table1.tex", table1_tex(summary))
+    write_table1_tex(summary, run_dir / "table1.tex")
     md_table = _table1_markdown(summary)
     atomic_write_text(run_dir / "table1.md", "\n".join(md_table) + "\n")
     save_fig(plans_figure(summary, paths, rollouts, plans, problems), run_dir / "plans.png")
@@ -183,7 +212,7 @@ def write_planning_report(run_dir: str | Path) -> str:
 
     lines = report_header(manifest, "Planning with competency-aware cost", run_dir)
     paired = paired_comparison(plans, rollouts, seed=int(manifest.get("seed", 0)))
-    write_report_table(paired, run_dir / "paired")
+    write_report_table(paired, run_dir / "paired", PAIRED_HEADERS, PAIRED_FORMATS)
     lines += [f"{len(plans)} plans ({int((plans['status'] == 'solved').sum())} solved) over "
               f"{summary['goal'].nunique()} goals and {summary['variant'].nunique()} variants; "
               f"{rollouts['plan_id'].nunique()} plans were rolled out open loop on the simulated hand "

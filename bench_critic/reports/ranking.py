@@ -26,6 +26,13 @@ from bench_critic.tracking.tables import read_table
 
 BASELINES = {"path_length_mm": "path length (mm)", "planned_steps": "planned steps"}
 STATISTICS = ("sum_mm", "mean_mm", "weighted_mm")
+MEASURES = {"auc_failure": "AUC vs failure", "spearman_success_rate": "Spearman with success rate",
+            "spearman_rmse": "Spearman with RMSE"}
+# The LaTeX twin: each statistic with its 95 % interval under one header, two decimals as in the markdown.
+TEX_HEADERS = {"score": "score", "plans": "plans",
+               **{f"{m}{end}": (name, label) for m, name in MEASURES.items()
+                  for end, label in (("", "estimate"), ("_low", "CI low"), ("_high", "CI high"))}}
+TEX_FORMATS = {column: "{:.2f}" for column, header in TEX_HEADERS.items() if isinstance(header, tuple)}
 
 
 def _plan_table(plans: pd.DataFrame, rollouts: pd.DataFrame, scores: pd.DataFrame) -> pd.DataFrame:
@@ -85,7 +92,7 @@ def write_ranking_report(run_dir: str | Path) -> str:
     rollouts = read_table(run_dir / ROLLOUTS.name, ROLLOUTS)
     scores = read_table(run_dir / SCORES.name, SCORES)
     table = ranking_table(plans, rollouts, scores, seed=int(manifest["seed"]))
-    write_report_table(table, run_dir / "ranking")
+    write_report_table(table, run_dir / "ranking", TEX_HEADERS, TEX_FORMATS)
     solved = int((plans["status"] == "solved").sum())
     rate = rollouts["success"].mean() if len(rollouts) else float("nan")
     lines = report_header(manifest, "Plan ranking by critics", run_dir)

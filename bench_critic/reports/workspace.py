@@ -30,7 +30,7 @@ def _region_outline(ax, table: pd.DataFrame, cell_mm: float = 1.0, min_visits: i
 
 def plot_workspace(table: pd.DataFrame, arcs: pd.DataFrame, path: str | Path, title: str = "",
                    max_points: int = 60_000, seed: int = 0) -> Path:
-    """Write a PNG of the visited x-y workspace (mean tendon load as colour) and the arcs."""
+    """Write a PNG (and its PDF twin) of the visited x-y workspace (mean tendon load as colour) and the arcs."""
     fig, axes = plt.subplots(1, 2, figsize=(12, 5.2), constrained_layout=True)
     ax = axes[0]
     idx = np.arange(len(table))
@@ -38,7 +38,8 @@ def plot_workspace(table: pd.DataFrame, arcs: pd.DataFrame, path: str | Path, ti
         idx = np.sort(generator(seed, "report:workspace").choice(idx, max_points, replace=False))
     sub = table.iloc[idx]
     load = 0.5 * (sub["load_left_n"] + sub["load_right_n"])
-    sc = ax.scatter(sub["x_mm"], sub["y_mm"], c=load, s=1.5, cmap="viridis", alpha=0.6, linewidths=0)
+    sc = ax.scatter(sub["x_mm"], sub["y_mm"], c=load, s=1.5, cmap="viridis", alpha=0.6, linewidths=0,
+                    rasterized=True)  # tens of thousands of dots: an image in the PDF twin
     fig.colorbar(sc, ax=ax, label="mean tendon load (N)")
     ax.set_title(f"visited positions ({len(table):,} transitions, "
                  f"{table['episode'].nunique()} episodes)")
