@@ -8,17 +8,28 @@ import subprocess
 import numpy as np
 import pandas as pd
 import pytest
+from rerun.chunk import RrdReader
 
 from bench_critic.planning.problem import Workspace
 from bench_critic.tracking import recording
-from bench_critic.tracking.recording import RecordingError, recording_summary, replay_command, write_recording
+from bench_critic.tracking.recording import (
+    COMMIT_LIMIT_BYTES,
+    TIMELINE,
+    RecordingError,
+    outcome_color,
+    recording_summary,
+    replay_command,
+    write_recording,
+)
 from bench_critic.tracking.recording_layout import (
+    STEP_MAX_POINTS,
+    STRIP_MAX_POINTS,
     circle_loop,
     critic_entity,
     occupied_cell_centres,
     plan_entity,
-    rollout_entity,
-    trail_strips,
+    rollouts_entity,
+    thinned,
 )
 from bench_critic.tracking.schemas import PATHS, PLANS
 
@@ -38,9 +49,9 @@ def _problem() -> dict:
     }
 
 
-def _plan(variant: str, seed: int, status: str, cost: float, length: float) -> dict:
+def _plan(variant: str, seed: int, status: str, cost: float, length: float, n_steps: int = N_STEPS) -> dict:
     """A plans row as the planning experiment writes it (the planner's statistics filled in)."""
-    stats = {"planned_steps": N_STEPS - 1, "segments": 3, "hcritic_mean_mm": 0.1, "iterations": 100, "nodes": 50,
+    stats = {"planned_steps": n_steps - 1, "segments": 3, "hcritic_mean_mm": 0.1, "iterations": 100, "nodes": 50,
              "time_to_first_s": 0.5, "iteration_to_first": 10, "plan_time_s": 1.0, "nodes_per_s": 50.0,
              "model_calls": 500, "critic_calls": 400, "solutions": 2, "pruned": 1, "invalid_candidates": 3,
              "last_improvement_iteration": 40, "best_cost_trace": "[[10, 0.5, 2.0], [40, 0.8, 1.5]]"}
@@ -48,24 +59,38 @@ def _plan(variant: str, seed: int, status: str, cost: float, length: float) -> d
             "cost": cost, "path_length_mm": length, **stats}
 
 
-def _tables() -> tuple[pd.DataFrame, pd.DataFrame]:
-    plans = PLANS.frame([_plan("H-CRITIC", 3, "solved", 1.5, 40.0), _plan("MC-DROPOUT", 5, "solved", 2.0, 45.0),
-                         _plan("MC-DROPOUT", 6, "no_solution", math.nan, math.nan)])
+def _rollout_xy(k: int, t: np.ndarray, n_steps: int) -> tuple[np.ndarray, np.ndarray]:
+    return 20.0 * t / (n_steps - 1) + 0.5 * k, -55.0 - 30.0 * t / (n_steps - 1) - 0.2 * k * t
+
+
+def _tables(n_steps: int = N_STEPS, outcomes: dict | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Plans and paths of a small run: the plans in ``outcomes`` (default :data:`OUTCOMES`) solved, with ``n_steps``
+    planned and rolled-out steps (rollout ``k`` of a plan ends ``k`` steps early), and one unsolved plan."""
+    outcomes = OUTCOMES if outcomes is None else outcomes
+    plans = PLANS.frame([*(_plan(v, s, "solved", 1.5, 40.0, n_steps) for v, s in outcomes),
+                         _plan("MC-DROPOUT", 6, "no_solution", math.nan, math.nan, n_steps)])
     rows = []
-    t = np.arange(N_STEPS)
-    for (variant, seed), outcomes in OUTCOMES.items():
+    t = np.arange(n_steps)
+    for (variant, seed), plan_outcomes in outcomes.items():
         ids = {"plan_id": f"{variant}/g0/s{seed}", "variant": variant, "goal": 0, "plan_seed": seed}
-        x, y = 20.0 * t / (N_STEPS - 1), -55.0 - 30.0 * t / (N_STEPS - 1)
+        x, y = _rollout_xy(0, t, n_steps)
         critic = 0.1 + 0.01 * t
         critic[0] = math.nan  # the critic is not available at every step
         for s in t:
             rows.append({**ids, "kind": "plan", "rollout": -1, "step": int(s), "x_mm": x[s], "y_mm": y[s],
                          "critic": critic[s], "outcome": ""})
-        for k, outcome in enumerate(outcomes):
-            for s in t[::-1]:  # out of order on purpose: the writer sorts by step
-                rows.append({**ids, "kind": "rollout", "rollout": k, "step": int(s), "x_mm": x[s] + 0.5 * k,
-                             "y_mm": y[s] - 0.2 * k * s, "critic": math.nan, "outcome": outcome})
+        for k, outcome in enumerate(plan_outcomes):
+            x, y = _rollout_xy(k, t, n_steps)
+            for s in t[: n_steps - k][::-1]:  # out of order on purpose: the writer sorts by step
+                rows.append({**ids, "kind": "rollout", "rollout": k, "step": int(s), "x_mm": x[s], "y_mm": y[s],
+                             "critic": math.nan, "outcome": outcome})
     return plans, PATHS.frame(rows)
+
+
+def _chunks(path, component: str, static: bool, store=None) -> list:
+    """The chunks of the recording (or of ``store``) holding ``component``, only that column kept."""
+    reader = RrdReader(path)
+    return list(reader.stream(store=store).filter(is_static=static, components=component))
 
 
 @pytest.fixture(scope="module")
@@ -83,19 +108,91 @@ def test_entities_read_back(written):
     for name in ("workspace", "obstacles", "goal", "success", "start"):
         assert f"/world/g0/{name}" in entities
     assert "/world/g0/H-CRITIC/3/plan" in entities  # the documented layout, spelled out once
-    assert "/world/g0/MC-DROPOUT/5/rollouts/2" in entities
+    assert "/world/g0/MC-DROPOUT/5/rollouts" in entities
     assert "/critic/g0/H-CRITIC/3" in entities
-    for (variant, seed), outcomes in OUTCOMES.items():
+    for variant, seed in OUTCOMES:
         assert plan_entity(0, variant, seed) in entities
         assert critic_entity(0, variant, seed) in entities
-        for k in range(len(outcomes)):
-            assert rollout_entity(0, variant, seed, k) in entities
-            assert f"{rollout_entity(0, variant, seed, k)}/full" in entities
+        assert rollouts_entity(0, variant, seed) in entities
     assert not any(e.startswith("/world/g0/MC-DROPOUT/6") for e in entities)  # the unsolved plan logs nothing
+    assert not any("/rollouts/" in e or "trail" in e for e in entities)  # no entity per rollout, no trail
     assert summary["rollouts"] == sum(len(o) for o in OUTCOMES.values()) == 6
     assert summary["plans"] == 2  # solved plans only
+    # N_STEPS <= STEP_MAX_POINTS: every step logged, one point per plan and one per rollout at each step
+    assert summary["step_points"] == 2 * N_STEPS + 6 * N_STEPS
     assert summary["blueprints"] == 1
     assert summary["entity_paths"] == sorted(summary["entity_paths"])
+
+
+def test_rollout_points_are_the_rollouts_in_order(written):
+    """Point i of each step is rollout i: where it is at that step (its last position once it has ended), in its
+    outcome's colour; strip i is its whole line, labelled with its outcome."""
+    entity = rollouts_entity(0, "MC-DROPOUT", 5)
+    outcomes = OUTCOMES[("MC-DROPOUT", 5)]
+    [temporal] = [c for c in _chunks(written, "Points2D:positions", static=False) if c.entity_path == entity]
+    batch = temporal.to_record_batch()
+    steps = batch.column(TIMELINE).to_pylist()
+    assert steps == list(range(N_STEPS))
+    t = np.arange(N_STEPS)
+    expected = np.stack([np.stack(_rollout_xy(k, np.minimum(t, N_STEPS - 1 - k), N_STEPS), axis=1)
+                         for k in range(len(outcomes))], axis=1)  # (step, rollout, xy); rollout k ends k early
+    got = np.array(batch.column("Points2D:positions").to_pylist())
+    assert got.shape == expected.shape and np.allclose(got, expected, atol=1e-4)
+    [colors] = [c for c in _chunks(written, "Points2D:colors", static=False) if c.entity_path == entity]
+    rgba = [(o[0] << 24) | (o[1] << 16) | (o[2] << 8) | 255 for o in map(outcome_color, outcomes)]
+    assert all(row == rgba for row in colors.to_record_batch().column("Points2D:colors").to_pylist())
+    [labels] = [c for c in _chunks(written, "LineStrips2D:labels", static=True) if c.entity_path == entity]
+    assert labels.to_record_batch().column("LineStrips2D:labels").to_pylist() == [
+        [f"MC-DROPOUT/g0/s5 rollout {k}: {o}" for k, o in enumerate(outcomes)]]
+    [strips] = [c for c in _chunks(written, "LineStrips2D:strips", static=True) if c.entity_path == entity]
+    lines = strips.to_record_batch().column("LineStrips2D:strips").to_pylist()[0]
+    assert [len(line) for line in lines] == [N_STEPS - k for k in range(len(outcomes))]
+
+
+def _ranges_by_view(path) -> dict[str, tuple[str, list]]:
+    """Each view of the file's blueprint: its class and its visible time ranges as
+    ``[(timeline, (start kind, value), (end kind, value))]``."""
+    blueprint = RrdReader(path).blueprints()
+    assert len(blueprint) == 1
+    classes, ranges = {}, {}
+    for chunk in _chunks(path, "ViewBlueprint:class_identifier", static=False, store=blueprint[0]):
+        classes[chunk.entity_path] = chunk.to_record_batch().column("ViewBlueprint:class_identifier")[0][0].as_py()
+
+    def boundary(union) -> tuple[str, int | None]:
+        code = union.type_codes[0].as_py()
+        child = list(union.type.type_codes).index(code)
+        return union.type.field(child).name, union.field(child)[union.offsets[0].as_py()].as_py()
+
+    for chunk in _chunks(path, "VisibleTimeRanges:ranges", static=False, store=blueprint[0]):
+        items = chunk.to_record_batch().column("VisibleTimeRanges:ranges")[0].values
+        ranges[chunk.entity_path.removesuffix("/VisibleTimeRanges")] = [
+            (items.field("timeline")[i].as_py(), boundary(items.field("range").field("start")[i : i + 1]),
+             boundary(items.field("range").field("end")[i : i + 1])) for i in range(len(items))]
+    return {view: (cls, ranges.get(view, [])) for view, cls in classes.items()}
+
+
+def test_blueprint_shows_the_step_timeline_up_to_the_cursor_in_2d_views(written):
+    views = _ranges_by_view(written)
+    assert sorted(cls for cls, _ in views.values()) == ["2D", "TextDocument", "TimeSeries"]
+    for cls, ranges in views.values():
+        if cls == "2D":  # from the start of the timeline (infinite) to the cursor itself
+            assert ranges == [(TIMELINE, ("Infinite", None), ("CursorRelative", 0))]
+        else:
+            assert ranges == []  # the critic's plot and the legend keep the viewer's default
+    [defaults] = _chunks(written, "Points2D:radii", static=False, store=RrdReader(written).blueprints()[0])
+    assert defaults.entity_path.endswith("/defaults")  # the per-step points' radius
+    assert defaults.to_record_batch().column("Points2D:radii").to_pylist() == [[pytest.approx(recording._POINT_RADIUS)]]
+
+
+def test_blueprint_holds_the_time_range_for_every_goal(tmp_path):
+    """With several goals (tabs), each goal's 2-D view gets the range; so does the view of a run with no goal."""
+    two = [_problem(), {**_problem(), "goal": 1}]
+    plans, paths = _tables()
+    for problems in (two, []):
+        path = write_recording(tmp_path / "recording.rrd", problems, plans.iloc[:0], paths.iloc[:0])
+        spatial = [r for cls, r in _ranges_by_view(path).values() if cls == "2D"]
+        assert len(spatial) == max(1, len(problems))
+        assert all(r == [(TIMELINE, ("Infinite", None), ("CursorRelative", 0))] for r in spatial)
 
 
 def test_rerun_cli_verifies(written):
@@ -109,19 +206,19 @@ def test_failed_write_leaves_nothing(tmp_path, monkeypatch):
     plans, paths = _tables()
     target = tmp_path / "recording.rrd"
     calls = 0
-    real = recording._log_rollout
+    real = recording._log_rollouts
 
     def flaky(*args, **kwargs):
         nonlocal calls
         calls += 1
-        if calls == 3:
+        if calls == 2:  # after the first plan's rollouts were logged
             raise RuntimeError("killed midway")
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(recording, "_log_rollout", flaky)
+    monkeypatch.setattr(recording, "_log_rollouts", flaky)
     with pytest.raises(RuntimeError, match="killed midway"):
         write_recording(target, [_problem()], plans, paths)
-    assert calls == 3
+    assert calls == 2
     assert list(tmp_path.iterdir()) == []  # neither recording.rrd nor a temporary beside it
 
 
@@ -166,14 +263,69 @@ def test_variant_names_are_escaped_consistently():
     assert critic_entity(0, "MC-DROPOUT", 4) == "/critic/g0/MC-DROPOUT/4"
 
 
-def test_trail_is_thinned_but_ends_at_the_object():
-    xy = np.stack([np.arange(100.0), -np.arange(100.0)], axis=1)
-    strips = trail_strips(xy, max_points=10)
-    assert len(strips) == len(xy)
-    for t, strip in enumerate(strips):
-        assert len(strip) <= 11
-        assert np.array_equal(strip[0], xy[0]) and np.array_equal(strip[-1], xy[t])
-    assert all(np.array_equal(s, xy[: t + 1]) for t, s in enumerate(trail_strips(xy[:10], max_points=10)))
+def test_thinning_keeps_every_kth_step_and_the_last():
+    assert list(thinned(10, max_points=10)) == list(range(10))  # short paths are kept whole
+    assert list(thinned(25, max_points=10)) == [0, 3, 6, 9, 12, 15, 18, 21, 24]
+    assert list(thinned(26, max_points=10)) == [0, 3, 6, 9, 12, 15, 18, 21, 24, 25]  # the last step is always kept
+    assert list(thinned(1)) == [0] and len(thinned(0)) == 0
+    for n in (1, 63, 64, 65, 300, 10_000):
+        keep = thinned(n)
+        assert keep[0] == 0 and keep[-1] == n - 1 and len(keep) <= STEP_MAX_POINTS + 1
+        assert len(set(np.diff(keep[:-1]).tolist())) <= 1  # evenly spaced but for the last one
+    with pytest.raises(ValueError, match="max_points"):
+        thinned(5, max_points=0)
+
+
+def _file_and_points(tmp_path, n_steps: int) -> tuple[int, dict, list[int]]:
+    """The file size, the summary and the lengths of the rollouts' whole lines of a run with ``n_steps``."""
+    plans, paths = _tables(n_steps)
+    path = write_recording(tmp_path / f"n{n_steps}.rrd", [_problem()], plans, paths)
+    lines = [len(line) for c in _chunks(path, "LineStrips2D:strips", static=True) if c.entity_path.endswith("/rollouts")
+             for line in c.to_record_batch().column("LineStrips2D:strips").to_pylist()[0]]
+    return path.stat().st_size, recording_summary(path), lines
+
+
+def test_a_rollout_costs_at_most_linear_points_in_its_length(tmp_path):
+    """What was O(n * 32) per rollout of n steps (a trail strip per step) is now at most O(n) and bounded: between
+    n=50 and n=400 the points logged on the timeline grow less than n does and the file far less than n * 32."""
+    size_50, short, lines_50 = _file_and_points(tmp_path, 50)
+    size_400, long, lines_400 = _file_and_points(tmp_path, 400)
+    assert lines_50 == [50, 49, 48] * 2  # whole lines of short rollouts are kept whole (rollout k ends k early)
+    assert len(lines_400) == 6 and all(line <= STRIP_MAX_POINTS + 1 for line in lines_400)
+    rollouts, plans = short["rollouts"], short["plans"]
+    assert (rollouts, plans) == (long["rollouts"], long["plans"]) == (6, 2)
+    # n = 50 <= STEP_MAX_POINTS: every step is logged, one point per plan and per rollout (O(n), not O(n * 32))
+    assert short["step_points"] == (plans + rollouts) * 50
+    # n = 400: thinned to at most STEP_MAX_POINTS + 1 steps (+ each rollout's last step) per plan
+    assert long["step_points"] <= (plans + rollouts) * (STEP_MAX_POINTS + 1 + 3)
+    assert long["step_points"] < 8 * short["step_points"]
+    # a trail strip of up to 32 points per step would add about n * 33 * 8 bytes per rollout: 6 * 350 * 264 bytes
+    # (550 kB) between the two; the planned paths and the critic (not thinned) grow by about 2 * 350 * 24 bytes
+    assert size_400 - size_50 < 60_000
+    assert size_400 < 2 * size_50
+
+
+def test_a_default_profile_run_fits_the_commit_limit(tmp_path):
+    """140 plans x 10 rollouts of 300 steps (a default-profile horseshoe run) stays well under the limit."""
+    assert COMMIT_LIMIT_BYTES == 10 * 2**20
+    n, plans, paths = 300, [], []
+    t = np.arange(n)
+    for seed in range(140):
+        plan_id = f"H-CRITIC/g0/s{seed}"
+        plans.append(_plan("H-CRITIC", seed, "solved", 1.0, 40.0, n))
+        ids = {"plan_id": plan_id, "variant": "H-CRITIC", "goal": 0, "plan_seed": seed, "step": t}
+        paths.append(pd.DataFrame({**ids, "kind": "plan", "rollout": -1, "x_mm": 0.1 * t, "y_mm": -0.1 * t,
+                                   "critic": 0.01 * t, "outcome": ""}))
+        for k in range(10):
+            wobble = np.random.default_rng(seed * 10 + k).normal(0.0, 0.05, (2, n)).cumsum(axis=1)
+            paths.append(pd.DataFrame({**ids, "kind": "rollout", "rollout": k, "x_mm": 0.1 * t + wobble[0],
+                                       "y_mm": -0.1 * t + wobble[1], "critic": math.nan,
+                                       "outcome": "success" if k % 3 else "collision"}))
+    path = write_recording(tmp_path / "recording.rrd", [_problem()], PLANS.frame(plans),
+                           pd.concat(paths, ignore_index=True)[list(PATHS.names)])
+    summary = recording_summary(path)
+    assert (summary["plans"], summary["rollouts"]) == (140, 1400)
+    assert path.stat().st_size < COMMIT_LIMIT_BYTES * 0.7
 
 
 def test_disabled_rerun_is_an_error_not_an_empty_file(tmp_path, monkeypatch):

@@ -16,12 +16,16 @@ Entity layout (positions in millimetres in the plane of the fingers, x right, y 
                                                       (magenta)
     /world/g{goal}/success                            static LineStrips2D circle of success_radius (pale magenta)
     /world/g{goal}/start                              static Points2D (green)
-    /world/g{goal}/{variant}/{seed}/plan              static LineStrips2D: the planned path (black); and on the
-                                                      ``step`` timeline Points2D: the planned object position
-    /world/g{goal}/{variant}/{seed}/rollouts/{k}      on the ``step`` timeline: Points2D, the object's position, and
-                                                      LineStrips2D, its trail so far (thinned, TRAIL_MAX_POINTS);
-                                                      coloured by outcome
-    /world/g{goal}/{variant}/{seed}/rollouts/{k}/full static LineStrips2D: the whole rollout, same colour, faded
+    /world/g{goal}/{variant}/{seed}/plan              static LineStrips2D: the planned path, every step (black);
+                                                      on the ``step`` timeline Points2D (positions, colour black):
+                                                      the planned object position, thinned (below)
+    /world/g{goal}/{variant}/{seed}/rollouts          all of the plan's rollouts, the i-th strip and the i-th point
+                                                      of each step being the i-th rollout (in rollout order):
+                                                      static LineStrips2D, each whole rollout, thinned to
+                                                      STRIP_MAX_POINTS positions, faded, labelled "{plan_id} rollout
+                                                      {k}: {outcome}"; on the ``step`` timeline Points2D (positions,
+                                                      colours), each rollout's position (its last one once it has
+                                                      ended), thinned (below); coloured by outcome
     /critic/g{goal}/{variant}/{seed}                  Scalars on the ``step`` timeline: the critic's predicted error
                                                       along the plan (steps where it is NaN are left out)
     /legend                                           static TextDocument (markdown): what the colours mean
@@ -29,14 +33,29 @@ Entity layout (positions in millimetres in the plane of the fingers, x right, y 
 Outcome colours: success blue, collision red, drop / overload / limit orange, missed_goal purple (any other outcome
 dark grey). Only solved plans with a planned path get a ``plan`` entity; unsolved plans log nothing.
 
-Entity paths and the shapes drawn (circles, obstacle loops, workspace cells, thinned trails) come from
+Nothing logs a trail: the 2-D views show every point logged on the ``step`` timeline from its start up to the time
+cursor (their visible time range, below), so the points up to the cursor are the trail and the latest is where the
+object is. What is logged per step is thinned (:func:`~bench_critic.tracking.recording_layout.thinned`): a plan of
+n steps is logged at every k-th step, ``k = ceil(n / STEP_MAX_POINTS)``, and at its last step; a plan's rollouts
+at every k-th of the steps any of them has (the same rule) and at each rollout's last step; between two logged steps
+the dots stay where they were. So a rollout costs at most ``STEP_MAX_POINTS + 1 + rollouts`` points on the timeline
+and ``STRIP_MAX_POINTS + 1`` in its line, whatever its length; the planned path's line and the critic's series are
+not thinned. The rollouts of a plan share one entity because a recording's size is dominated by per-entity overhead
+(each chunk carries its own Arrow schema and an entry in the footer: about 2.4 kB for a chunk of positions and
+colours, ~0.7 kB more per further column; with an entity per rollout a default-profile run of 140 plans x 10
+rollouts took about 9 MB, with this layout about 5.7 MB), well under :data:`COMMIT_LIMIT_BYTES`.
+
+Entity paths, the shapes drawn (circles, obstacle loops, workspace cells) and the thinning come from
 :mod:`bench_critic.tracking.recording_layout`, which logs nothing; how a variant name is escaped is described there.
-Use :func:`plan_entity`, :func:`rollout_entity` and :func:`critic_entity` rather than building paths by hand.
+Use :func:`plan_entity`, :func:`rollouts_entity` and :func:`critic_entity` rather than building paths by hand.
 
 Default blueprint (sent into the file with ``make_active`` and ``make_default``, so the viewer opens on it even when it
 remembers another layout for the application id): one 2-D spatial view per goal (origin ``/world``, contents
 ``/world/g{goal}/**``, so the y-flip at ``/world/g{goal}`` applies; several goals become tabs) beside a time-series
-view of ``/critic`` above the legend; the time panel is set to the ``step`` timeline.
+view of ``/critic`` above the legend; the time panel is set to the ``step`` timeline. Each 2-D view has the visible
+time range ``step``: from the start of the timeline (``infinite``) to the cursor (``cursor_relative(0)``), see
+:data:`TRAIL_TIME_RANGE`; and, as its defaults for Points2D, the radius ``_POINT_RADIUS`` (1.2 mm) and the points'
+draw order (30), which the per-step points take (they log only positions and colours).
 
 The file is written atomically (:func:`bench_critic.tracking.atomic.atomic_write`): logged into a temporary file
 beside ``path``, the stream is disconnected (which writes the RRD footer and closes the file), then fsynced and
@@ -63,20 +82,28 @@ from rerun.error_utils import catch_and_log_exceptions
 
 from bench_critic.tracking.atomic import atomic_write
 from bench_critic.tracking.recording_layout import (
+    STRIP_MAX_POINTS,
     circle_loop,
     critic_entity,
     goal_entity,
     obstacle_loops,
     occupied_cell_centres,
     plan_entity,
-    rollout_entity,
-    trail_strips,
+    rollouts_entity,
+    thinned,
     xy_pairs,
 )
 from bench_critic.tracking.schemas import PATHS, PLANS
 
 TIMELINE = "step"
 """The sequence timeline that plans, rollouts and the critic are logged on."""
+
+COMMIT_LIMIT_BYTES = 10 * 2**20
+"""A planning result commits its recording when it is at most this big (bytes)."""
+
+TRAIL_TIME_RANGE = rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
+                                        end=rrb.TimeRangeBoundary.cursor_relative())
+"""The 2-D views' visible time range: everything on ``step`` up to the cursor, so the points so far are the trail."""
 
 Color = tuple[int, int, int] | tuple[int, int, int, int]
 
@@ -96,15 +123,14 @@ OUTCOME_COLORS: dict[str, Color] = {
     "missed_goal": (140, 50, 200),
 }
 FULL_ROLLOUT_ALPHA = 90
-"""Opacity (0-255) of a rollout's static full line, so the trail on the ``step`` timeline stands out."""
+"""Opacity (0-255) of a rollout's static full line, so the points on the ``step`` timeline stand out."""
 
 # Line radii and point radii in mm; draw order: higher is drawn on top.
 _LINE_RADIUS = 0.3
 _POINT_RADIUS = 1.2
-_DRAW_ORDER = {"workspace": 0.0, "obstacles": 5.0, "goal": 10.0, "full": 15.0, "plan": 20.0, "trail": 25.0,
-               "point": 30.0}
+_DRAW_ORDER = {"workspace": 0.0, "obstacles": 5.0, "goal": 10.0, "full": 15.0, "plan": 20.0, "point": 30.0}
 
-_ROLLOUT_RE = re.compile(r"/rollouts/[^/]+$")
+_ROLLOUTS_RE = re.compile(r"/rollouts$")
 _PLAN_RE = re.compile(r"/plan$")
 
 LEGEND = """\
@@ -112,8 +138,8 @@ LEGEND = """\
 
 Positions in mm in the plane of the fingers (x right, y up); scrub the `step` timeline.
 
-* **black** line: a variant's planned path; black dot: the planned object position at `step`
-* rollouts (dot: object position, line: trail so far, faded line: the whole rollout):
+* **black** line: a variant's planned path; black dots: the planned object positions up to `step`
+* rollouts (dots: the object's positions up to `step`, the last one where it is; faded line: the whole rollout):
   **blue** success, **red** collision, **orange** drop / overload / limit, **purple** missed goal
 * **grey**: obstacles; **pale yellow**: occupied workspace cells; **magenta**: goal and success circles;
   **green**: start
@@ -142,12 +168,19 @@ def _faded(color: Color, alpha: int) -> tuple[int, int, int, int]:
 # Writing
 
 
+def _spatial_view(**kwargs: Any) -> rrb.Spatial2DView:
+    """A 2-D view of ``/world`` that shows the ``step`` timeline up to the cursor (the trails) and gives per-step
+    points their radius and draw order."""
+    return rrb.Spatial2DView(origin="/world", time_ranges=TRAIL_TIME_RANGE,
+                             defaults=[rr.Points2D.from_fields(radii=_POINT_RADIUS, draw_order=_DRAW_ORDER["point"])],
+                             **kwargs)
+
+
 def default_blueprint(goals: Sequence[int]) -> rrb.Blueprint:
     """The layout the viewer opens on: a 2-D view per goal, the critic's time series and the legend."""
-    spatial = [rrb.Spatial2DView(origin="/world", contents=f"{goal_entity(g)}/**", name=f"goal {int(g)}")
-               for g in goals]
+    spatial = [_spatial_view(contents=f"{goal_entity(g)}/**", name=f"goal {int(g)}") for g in goals]
     if not spatial:
-        worlds: rrb.Container | rrb.View = rrb.Spatial2DView(origin="/world", name="world")
+        worlds: rrb.Container | rrb.View = _spatial_view(name="world")
     elif len(spatial) == 1:
         worlds = spatial[0]
     else:
@@ -205,10 +238,11 @@ def _log_plan(rec: rr.RecordingStream, plan: Any, rows: pd.DataFrame) -> None:
     rec.log(entity,
             rr.LineStrips2D([xy], radii=_LINE_RADIUS, colors=PLAN_COLOR, labels=str(plan.plan_id), show_labels=False,
                             draw_order=_DRAW_ORDER["plan"]),
-            rr.Points2D.from_fields(radii=_POINT_RADIUS, colors=PLAN_COLOR, draw_order=_DRAW_ORDER["point"]),
             static=True, strict=True)
-    rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, sequence=steps)],
-                     columns=rr.Points2D.columns(positions=xy), strict=True)
+    keep = thinned(len(steps))
+    rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, sequence=steps[keep])],
+                     columns=rr.Points2D.columns(positions=xy[keep], colors=np.tile(PLAN_COLOR, (len(keep), 1))),
+                     strict=True)
 
     critic = rows.sort_values("step", kind="stable")
     values = critic["critic"].to_numpy(dtype=np.float64)
@@ -220,30 +254,42 @@ def _log_plan(rec: rr.RecordingStream, plan: Any, rows: pd.DataFrame) -> None:
                          columns=rr.Scalars.columns(scalars=values[ok]), strict=True)
 
 
-def _log_rollout(rec: rr.RecordingStream, plan: Any, k: int, rows: pd.DataFrame) -> None:
+def _rollout_path(plan: Any, k: int, rows: pd.DataFrame) -> tuple[str, np.ndarray, np.ndarray] | None:
+    """Rollout ``k``'s outcome, steps and positions; ``None`` if it has no finite position."""
     outcomes = sorted({str(o) for o in rows["outcome"].fillna("")})
     if len(outcomes) != 1:
         raise ValueError(f"plan {plan.plan_id!r} rollout {k}: rows disagree on the outcome ({outcomes})")
-    color = outcome_color(outcomes[0])
     steps, xy = _positions(rows)
-    if len(steps) == 0:
+    return (outcomes[0], steps, xy) if len(steps) else None
+
+
+def _log_rollouts(rec: rr.RecordingStream, plan: Any, rows: pd.DataFrame) -> None:
+    """All of a plan's rollouts on its ``rollouts`` entity: their whole lines (static) and their positions on the
+    ``step`` timeline, strip ``i`` and point ``i`` of each step being the ``i``-th rollout (module docstring)."""
+    found = {int(k): _rollout_path(plan, int(k), r_rows) for k, r_rows in rows.groupby("rollout", sort=True)}
+    logged = {k: r for k, r in found.items() if r is not None}
+    if not logged:
         return
-    entity = rollout_entity(int(plan.goal), str(plan.variant), int(plan.plan_seed), k)
-    label = f"{plan.plan_id} rollout {k}: {outcomes[0]}"
+    outcomes = [outcome for outcome, _, _ in logged.values()]
+    steps = [s for _, s, _ in logged.values()]
+    xys = [xy for _, _, xy in logged.values()]
+    colors = [outcome_color(o)[:3] for o in outcomes]
+    entity = rollouts_entity(int(plan.goal), str(plan.variant), int(plan.plan_seed))
     rec.log(entity,
-            rr.Points2D.from_fields(radii=_POINT_RADIUS, colors=color, labels=label, show_labels=False,
-                                    draw_order=_DRAW_ORDER["point"]),
-            rr.LineStrips2D.from_fields(radii=_LINE_RADIUS, colors=color, labels=label, show_labels=False,
-                                        draw_order=_DRAW_ORDER["trail"]),
-            static=True, strict=True)
-    rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, sequence=steps)],
-                     columns=[*rr.Points2D.columns(positions=xy),
-                              *rr.LineStrips2D.columns(strips=trail_strips(xy))],
-                     strict=True)
-    rec.log(f"{entity}/full",
-            rr.LineStrips2D([xy], radii=_LINE_RADIUS / 2, colors=_faded(color, FULL_ROLLOUT_ALPHA), labels=label,
+            rr.LineStrips2D([xy[thinned(len(xy), STRIP_MAX_POINTS)] for xy in xys], radii=_LINE_RADIUS / 2,
+                            colors=[_faded(c, FULL_ROLLOUT_ALPHA) for c in colors],
+                            labels=[f"{plan.plan_id} rollout {k}: {o}" for k, o in zip(logged, outcomes, strict=True)],
                             show_labels=False, draw_order=_DRAW_ORDER["full"]),
             static=True, strict=True)
+    every = np.unique(np.concatenate(steps))
+    grid = np.union1d(every[thinned(len(every))], [s[-1] for s in steps])
+    # Each rollout at each grid step: its latest position so far (its first before it starts, its last once ended).
+    at = np.stack([xy[np.clip(np.searchsorted(s, grid, side="right") - 1, 0, None)]
+                   for s, xy in zip(steps, xys, strict=True)], axis=1)  # (grid step, rollout, xy)
+    columns = rr.Points2D.columns(positions=at.reshape(-1, 2),
+                                  colors=np.tile(np.asarray(colors, dtype=np.uint8), (len(grid), 1)))
+    rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, sequence=grid)],
+                     columns=columns.partition(np.full(len(grid), len(xys))), strict=True)
 
 
 def _log_all(rec: rr.RecordingStream, problems: list[dict[str, Any]], plans: pd.DataFrame,
@@ -272,9 +318,7 @@ def _log_all(rec: rr.RecordingStream, problems: list[dict[str, Any]], plans: pd.
             continue
         kind = rows["kind"]
         _log_plan(rec, plan, rows[kind == "plan"])
-        rollouts = rows[kind == "rollout"]
-        for k, r_rows in rollouts.groupby("rollout", sort=True):
-            _log_rollout(rec, plan, int(k), r_rows)
+        _log_rollouts(rec, plan, rows[kind == "rollout"])
 
 
 def write_recording(path: str | Path, problems: list[dict[str, Any]], plans: pd.DataFrame, paths: pd.DataFrame,
@@ -313,9 +357,10 @@ def recording_summary(path: str | Path) -> dict[str, Any]:
     """Read a recording back with the SDK's reader.
 
     Returns ``{"entity_paths": sorted entity paths as Rerun writes them ("/world/g0/..."), "rollouts": the number of
-    distinct ``.../rollouts/{k}`` entities, "plans": the number of distinct ``.../plan`` entities, "blueprints": the
-    number of blueprint stores in the file}``. Raises :class:`RecordingError` naming the file when it cannot be read
-    (missing, truncated, no footer, no recording in it).
+    rollouts drawn (strips on the ``.../rollouts`` entities), "plans": the number of distinct ``.../plan`` entities,
+    "step_points": the number of 2-D positions logged on the ``step`` timeline, "blueprints": the number of blueprint
+    stores in the file}``. Raises :class:`RecordingError` naming the file when it cannot be read (missing, truncated,
+    no footer, no recording in it).
     """
     path = Path(path)
     if not path.is_file():
@@ -324,15 +369,29 @@ def recording_summary(path: str | Path) -> dict[str, Any]:
         reader = RrdReader(path)
         blueprints = len(reader.blueprints())
         entities = reader.store().schema().entity_paths()
+        strips = _instances(reader, is_static=True, component="LineStrips2D:strips", entity=_ROLLOUTS_RE)
+        step_points = _instances(reader, is_static=False, component="Points2D:positions")
     except Exception as e:  # the reader raises RuntimeError / ValueError with its own wording
         raise RecordingError(f"could not read Rerun recording {path}: {e}") from e
     entities = sorted(set(entities))
     return {
         "entity_paths": entities,
-        "rollouts": sum(1 for e in entities if _ROLLOUT_RE.search(e)),
+        "rollouts": strips,
         "plans": sum(1 for e in entities if _PLAN_RE.search(e)),
+        "step_points": step_points,
         "blueprints": blueprints,
     }
+
+
+def _instances(reader: RrdReader, is_static: bool, component: str, entity: re.Pattern[str] | None = None) -> int:
+    """How many instances of ``component`` the recording's static or temporal chunks hold (on entities matching
+    ``entity``); a static chunk holds its entity's one value."""
+    total = 0
+    for chunk in reader.stream().filter(is_static=is_static, components=component):
+        if entity is None or entity.search(chunk.entity_path):
+            column = chunk.to_record_batch().column(component)
+            total += int(np.asarray(column.value_lengths().fill_null(0)).sum())
+    return total
 
 
 def rerun_executable() -> str:

@@ -1,14 +1,15 @@
 """Where and what the Rerun recording draws, without logging anything: entity paths and the shapes (mm).
 
-Entity path parts: ``g{goal}``, the plan seed and the rollout index are integers. A variant name is one part, escaped
-by Rerun's own :func:`rerun.escape_entity_path_part`: ASCII letters, digits, ``-``, ``_`` and ``.`` (and non-ASCII
-letters) are kept as they are, so ``H-CRITIC`` and ``MC-DROPOUT`` stay readable; anything else (``/``, a space, ...)
-is backslash-escaped, which is lossless. Use :func:`plan_entity`, :func:`rollout_entity` and :func:`critic_entity`
-rather than building paths by hand. The full layout is in :mod:`bench_critic.tracking.recording`.
+Entity path parts: ``g{goal}`` and the plan seed are integers (a plan's rollouts share one entity). A variant name
+is one part, escaped by Rerun's own :func:`rerun.escape_entity_path_part`: ASCII letters, digits, ``-``, ``_`` and
+``.`` (and non-ASCII letters) are kept as they are, so ``H-CRITIC`` and ``MC-DROPOUT`` stay readable; anything else
+(``/``, a space, ...) is backslash-escaped, which is lossless. Use :func:`plan_entity`, :func:`rollouts_entity` and
+:func:`critic_entity` rather than building paths by hand. The full layout is in :mod:`bench_critic.tracking.recording`.
 
 The shapes are plain numpy arrays of [x, y] positions in mm: circles and obstacles as closed loops, the workspace as
 the centres of its occupied cells (:func:`bench_critic.planning.problem.workspace_cell_centres`, the planner's own
-computation), a rollout's trail as thinned strips.
+computation). :func:`thinned` picks which steps of a path are logged per step (every k-th step, so a path costs at
+most :data:`STEP_MAX_POINTS` + 1 points on the ``step`` timeline, whatever its length).
 """
 
 from __future__ import annotations
@@ -22,9 +23,15 @@ from rerun import escape_entity_path_part
 
 from bench_critic.planning.problem import workspace_cell_centres
 
-TRAIL_MAX_POINTS = 32
-"""A rollout's trail keeps every ``ceil(steps / TRAIL_MAX_POINTS)``-th position (plus the current one), so a rollout
-of n steps costs at most about ``n * (TRAIL_MAX_POINTS + 1)`` trail points rather than ``n**2 / 2``."""
+STEP_MAX_POINTS = 64
+"""A planned or rolled-out path of n steps is logged on the ``step`` timeline at every ``k``-th step,
+``k = ceil(n / STEP_MAX_POINTS)``, and at its last step: at most ``STEP_MAX_POINTS + 1`` positions (all of them when
+``n <= STEP_MAX_POINTS``), so what a path costs on the timeline does not grow with its length. A plan's rollouts
+are logged together at every ``k``-th of the steps any of them has (same rule) and at each one's last step."""
+
+STRIP_MAX_POINTS = 128
+"""A rollout's static full line keeps every ``ceil(n / STRIP_MAX_POINTS)``-th position and its last one (the same
+rule as :data:`STEP_MAX_POINTS`, with more points: it is the rollout's shape)."""
 
 CIRCLE_SEGMENTS = 64
 
@@ -56,9 +63,9 @@ def plan_entity(goal: int, variant: str, plan_seed: int) -> str:
     return f"{plan_root(goal, variant, plan_seed)}/plan"
 
 
-def rollout_entity(goal: int, variant: str, plan_seed: int, rollout: int) -> str:
-    """The entity of rollout ``rollout`` of a plan (its moving position and trail; ``/full`` below it)."""
-    return f"{plan_root(goal, variant, plan_seed)}/rollouts/{int(rollout)}"
+def rollouts_entity(goal: int, variant: str, plan_seed: int) -> str:
+    """The entity of all of a plan's rollouts: one static line and one point per step per rollout."""
+    return f"{plan_root(goal, variant, plan_seed)}/rollouts"
 
 
 def critic_entity(goal: int, variant: str, plan_seed: int) -> str:
@@ -117,16 +124,14 @@ def occupied_cell_centres(workspace: dict[str, Any]) -> tuple[np.ndarray, float]
     return workspace_cell_centres(workspace), float(workspace["cell_mm"])
 
 
-def trail_strips(xy: np.ndarray, max_points: int = TRAIL_MAX_POINTS) -> list[np.ndarray]:
-    """The trail so far at each step: positions ``0, s, 2s, ...`` up to the step, and the step's own position.
-
-    The stride ``s = ceil(len(xy) / max_points)`` is fixed per path, so a trail's vertices stay put as it grows.
-    """
-    stride = max(1, math.ceil(len(xy) / max_points))
-    strips = []
-    for t in range(len(xy)):
-        strip = xy[: t + 1 : stride]
-        if t % stride:
-            strip = np.vstack([strip, xy[t : t + 1]])
-        strips.append(strip)
-    return strips
+def thinned(n: int, max_points: int = STEP_MAX_POINTS) -> np.ndarray:
+    """Indices ``0, k, 2k, ...`` and ``n - 1`` of a path of ``n`` positions, ``k = ceil(n / max_points)``: at most
+    ``max_points + 1`` indices, evenly spaced, the first and the last always kept; all of them when
+    ``n <= max_points``."""
+    if max_points < 1:
+        raise ValueError(f"max_points must be >= 1, got {max_points}")
+    if n <= 0:
+        return np.zeros(0, dtype=np.int64)
+    stride = max(1, math.ceil(n / max_points))
+    keep = np.arange(0, n, stride, dtype=np.int64)
+    return keep if keep[-1] == n - 1 else np.append(keep, n - 1)
