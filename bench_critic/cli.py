@@ -223,8 +223,12 @@ def _cmd_report(args: argparse.Namespace) -> int:
         if args.out:  # the stored results copied (cells and recording left behind), the report built there
             target = Path(args.out) / Path(run_dir).resolve().name if len(args.run_dirs) > 1 else Path(args.out)
             shutil.copytree(run_dir, target, dirs_exist_ok=True, ignore=shutil.ignore_patterns("cells", "*.rrd"))
-        get_kind(manifest["kind"]).report(target)
+        kind = get_kind(manifest["kind"])
+        kind.report(target)
         print(f"{run_dir}: report rebuilt{f' in {target}' if args.out else ''}")
+        if args.recording and kind.record is not None:
+            size = kind.record(target)
+            print(f"{target}/recording.rrd: rewritten from the tables ({size / 2**20:.1f} MB)")
     return 0
 
 
@@ -306,6 +310,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("report", help="rebuild the reports of finished runs from their stored tables")
     p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR", help="finished run directories (e.g. results/*/default)")
     p.add_argument("--out", default=None, help="build the reports there (one sub-directory per run when several)")
+    p.add_argument("--recording", action="store_true",
+                   help="also rewrite the Rerun recording from the stored tables (planning runs)")
     p.set_defaults(func=_cmd_report)
     p = sub.add_parser("instrument", help="measure the hand behind finished runs (instrument.json) and rebuild "
                                           "their reports")

@@ -78,6 +78,16 @@ def test_known_optimum_is_approached_and_never_beaten():
     assert (np.diff(costs, axis=1) <= 1e-9).all(), costs
 
 
+def test_the_anytime_trace_records_each_improvement_and_ends_at_the_plan():
+    plan = solve(make_cost("path_length"), 1500, seed=1)
+    trace = plan.stats.best_cost_trace
+    iterations, times, costs, lengths = (np.array(c) for c in zip(*trace, strict=True))
+    assert len(trace) >= 2 and (np.diff(iterations) > 0).all() and (np.diff(times) >= 0).all()
+    assert (np.diff(costs) < 0).all()  # only improvements are traced
+    assert costs[-1] == pytest.approx(plan.cost) and lengths[-1] == pytest.approx(plan.path_length_mm)
+    assert np.allclose(costs, lengths)  # for path length the cost is the length
+
+
 def test_plans_stay_clear_of_obstacles_and_reach_the_goal():
     prob = problem()
     plan = solve(make_cost("path_length"), 1500, seed=4)

@@ -231,9 +231,9 @@ def test_report_files_table1_and_tex(tmp_path):
     run = _run_dir(tmp_path / "run")
     md = write_planning_report(run)
     for name in ("summary.parquet", "summary.csv", "summary.tex", "table1.md", "table1.csv", "table1.tex",
-                 "plans.png", "plans.pdf", "success.png", "success.pdf", "report.md"):
+                 "plans.png", "plans.pdf", "success.png", "success.pdf", "anytime.png", "anytime.pdf", "report.md"):
         assert (run / name).exists(), name
-    for name in ("plans", "success"):
+    for name in ("plans", "success", "anytime"):
         assert (run / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
         assert (run / f"{name}.pdf").read_bytes()[:5] == b"%PDF-"
     assert not list(run.glob(".*.tmp"))

@@ -5,7 +5,8 @@ tables and report into the run directory; its report builder rebuilds the report
 ``sections`` name the study sections of a scenario that kind reads (and needs); no other kind may have them.
 ``check(scenario, dataset)``, where a kind has one, raises when the scenario asks for something its collected
 data cannot hold (a goal outside the workspace): ``bench-critic run`` calls it after the collection and before
-a run directory exists or any model is trained.
+a run directory exists or any model is trained. ``record(run_dir)``, where a kind logs a Rerun recording,
+rewrites it from the stored tables (``bench-critic report --recording``) and returns its size in bytes.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ class Kind:
     report: Callable
     sections: tuple[str, ...] = ()
     check: Callable | None = None
+    record: Callable | None = None
 
 
 KINDS: Registry[Kind] = Registry("scenario kind", builtins=tuple(

@@ -41,7 +41,7 @@ from bench_critic.seeding import generator, stream
 from bench_critic.tracking.atomic import atomic_write_text
 from bench_critic.tracking.rundir import RunDir
 from bench_critic.tracking.schemas import PATHS, PLANS, ROLLOUTS, SCORES
-from bench_critic.tracking.tables import write_table
+from bench_critic.tracking.tables import read_table, write_table
 
 
 # ---------------------------------------------------------------------- problems
@@ -250,12 +250,23 @@ def plan_and_record(sc: Scenario, run_dir: RunDir, cache_root: str | Path, execu
     for name, table in tables.items():
         write_table(table, run_dir.path / name)
     with run_dir.stage("recording"):
-        from bench_critic.tracking.recording import write_recording
-
-        written = write_recording(run_dir.path / "recording.rrd", specs, tables["plans"], tables["paths"],
-                                  recording_id=f"{sc.name}-{sc.digest()}")
-    run_dir.record(recording_bytes=written.stat().st_size)  # whether results/ may commit it (10 MB at most)
+        size = record(run_dir.path)
+    run_dir.record(recording_bytes=size)  # whether results/ may commit it (10 MB at most)
     return tables
+
+
+def record(run_dir: str | Path) -> int:
+    """(Re)write the run's Rerun recording from its stored problems and tables; returns its size in bytes."""
+    from bench_critic.tracking.recording import write_recording
+    from bench_critic.tracking.rundir import read_manifest
+
+    run_dir = Path(run_dir)
+    manifest = read_manifest(run_dir)
+    specs = json.loads((run_dir / "problem.json").read_text())["problems"]
+    written = write_recording(run_dir / "recording.rrd", specs, read_table(run_dir / "plans", PLANS),
+                              read_table(run_dir / "paths", PATHS),
+                              recording_id=f"{manifest['scenario']}-{manifest['hash']}")
+    return written.stat().st_size
 
 
 def report(run_dir: str | Path) -> str:
@@ -269,5 +280,5 @@ def check(sc: Scenario, dataset: Dataset) -> None:
     build_problems(sc, dataset)
 
 
-KINDS.register("planning", Kind(run, report, sections=("planning",), check=check),
+KINDS.register("planning", Kind(run, report, sections=("planning",), check=check, record=record),
                summary="plan with every variant and roll each plan out (paper Fig. 4, Table I)")

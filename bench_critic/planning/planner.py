@@ -82,7 +82,8 @@ class PlanStats:
     time_to_first_s: float = float("nan")
     iteration_to_first: int = -1
     plan_time_s: float = 0.0
-    best_cost_trace: list[tuple[int, float, float]] = field(default_factory=list)  # (iteration, s, cost)
+    # (iteration, s, cost, path length in mm) at each improvement of the best solution
+    best_cost_trace: list[tuple[int, float, float, float]] = field(default_factory=list)
 
     def summary(self) -> dict:
         out = {k: v for k, v in self.__dict__.items() if k != "best_cost_trace"}
@@ -341,7 +342,7 @@ class Planner:
                     elapsed = time.perf_counter() - t0
                     if stats.iteration_to_first < 0:
                         stats.iteration_to_first, stats.time_to_first_s = it + 1, elapsed
-                    stats.best_cost_trace.append((it + 1, elapsed, best))
+                    stats.best_cost_trace.append((it + 1, elapsed, best, float(tree.length[child])))
                     if self.cost.monotone:
                         n = tree.n
                         tree.active[:n] &= tree.f[:n] < best

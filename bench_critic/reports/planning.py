@@ -17,7 +17,7 @@ import pandas as pd
 
 from bench_critic.reports.common import fmt_interval, fmt_number, report_header, save_fig, write_report
 from bench_critic.reports.latex import write_latex, write_report_table
-from bench_critic.reports.planning_figures import plans_figure, success_figure
+from bench_critic.reports.planning_figures import anytime_figure, plans_figure, success_figure
 from bench_critic.reports.planning_stats import (
     convergence_bullet,
     paired_comparison,
@@ -192,7 +192,7 @@ def _caveats(summary: pd.DataFrame, plans: pd.DataFrame, rollouts: pd.DataFrame)
 
 
 def write_planning_report(run_dir: str | Path) -> str:
-    """Write summary, paired, table1.md/.csv/.tex, plans.png/.pdf, success.png/.pdf and report.md into
+    """Write summary, paired, table1.md/.csv/.tex, plans, success and anytime figures (.png/.pdf) and report.md into
     ``run_dir``; return the markdown."""
     run_dir = Path(run_dir)
     manifest = read_manifest(run_dir)
@@ -209,6 +209,9 @@ def write_planning_report(run_dir: str | Path) -> str:
     atomic_write_text(run_dir / "table1.md", "\n".join(md_table) + "\n")
     save_fig(plans_figure(summary, paths, rollouts, plans, problems), run_dir / "plans.png")
     save_fig(success_figure(summary), run_dir / "success.png")
+    traces = {r.plan_id: json.loads(r.best_cost_trace) if isinstance(r.best_cost_trace, str) else []
+              for r in plans.itertuples(index=False)}
+    save_fig(anytime_figure(plans, traces), run_dir / "anytime.png")
 
     lines = report_header(manifest, "Planning with competency-aware cost", run_dir)
     paired = paired_comparison(plans, rollouts, seed=int(manifest.get("seed", 0)))
@@ -233,6 +236,9 @@ def write_planning_report(run_dir: str | Path) -> str:
                      f"{fmt_number(r['median_time_to_first_s'], 2)} |")
     lines += ["", "Plans (black) and their rollouts (blue: reached the goal, red: failed) over the workspace "
               "(yellow), obstacles grey, goal magenta (success radius dashed), start white (paper Figs. 4, 7):", "",
-              "![plans](plans.png)", "", "![success rate](success.png)", "", "## What this does not show", "",
+              "![plans](plans.png)", "", "![success rate](success.png)", "",
+              "Anytime behaviour: share of plans solved, best cost relative to each plan's final best, and the best "
+              "solution's path length over the search's wall time (median and interquartile band over plans):", "",
+              "![anytime](anytime.png)", "", "## What this does not show", "",
               *_caveats(summary, plans, rollouts), ""]
     return write_report(run_dir, lines)

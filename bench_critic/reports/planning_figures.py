@@ -1,7 +1,9 @@
 """The planning report's figures (paper Figs. 4 and 7): the plans and their rollouts over each goal's problem,
-and the rollout success rate per variant with its intervals."""
+the rollout success rate per variant with its intervals, and the planner's anytime behaviour."""
 
 from __future__ import annotations
+
+import warnings
 
 import matplotlib
 
@@ -157,4 +159,55 @@ def success_figure(summary: pd.DataFrame):
     ax.set_ylabel("rollout success rate (%)")
     ax.set_title("open-loop rollouts of the plans: success rate")
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    return fig
+
+
+def _step_values(trace: list, column: int, grid: np.ndarray) -> np.ndarray:
+    """The traced value (``column`` of each improvement) in force at each time of ``grid``; NaN before the first."""
+    times = np.array([t[1] for t in trace], dtype=float)
+    values = np.array([t[column] for t in trace], dtype=float)
+    idx = np.searchsorted(times, grid, side="right") - 1
+    return np.where(idx >= 0, values[np.clip(idx, 0, None)], np.nan)
+
+
+def anytime_figure(plans: pd.DataFrame, traces: dict[str, list]):
+    """Anytime curves per variant over the wall time of the search: the share of plans with a solution, the best
+    cost relative to the plan's final best cost (median and interquartile band over the plans that have one), and
+    the path length of the best solution (mm; where the trace holds it). ``traces``: plan_id -> its trace."""
+    variants = list(dict.fromkeys(plans["variant"].astype(str)))
+    horizon = float(np.nanmax(plans["plan_time_s"].to_numpy(float))) if len(plans) else 1.0
+    grid = np.linspace(0.0, max(horizon, 1e-6), 200)
+    with_length = any(len(t[0]) >= 4 for t in traces.values() if t)
+    panels = 3 if with_length else 2
+    fig, axes = plt.subplots(1, panels, figsize=(4.2 * panels, 3.6), constrained_layout=True)
+    colours = plt.cm.tab10(np.arange(len(variants)) % 10)
+    for j, variant in enumerate(variants):
+        ids = plans.loc[plans["variant"].astype(str) == variant, "plan_id"]
+        runs = [traces.get(i) or [] for i in ids]
+        if not runs:
+            continue
+        solved = np.array([[bool(t) and t[0][1] <= x for x in grid] for t in runs], dtype=float)
+        axes[0].plot(grid, 100 * solved.mean(axis=0), color=colours[j], label=variant)
+        curves = [(1, _step_values(t, 2, grid) / t[-1][2]) for t in runs if t and t[-1][2] > 0]
+        if with_length:
+            curves += [(2, _step_values(t, 3, grid)) for t in runs if t and len(t[0]) >= 4]
+        for panel in range(1, panels):
+            stack = np.array([c for k, c in curves if k == panel])
+            if not len(stack) or np.isnan(stack).all():
+                continue
+            with warnings.catch_warnings():  # columns before any plan's first solution are all NaN
+                warnings.simplefilter("ignore", RuntimeWarning)
+                counted = (~np.isnan(stack)).sum(axis=0) >= max(1, len(stack) // 2)  # half the plans have one
+                lo, mid, hi = (np.where(counted, np.nanpercentile(stack, q, axis=0), np.nan) for q in (25, 50, 75))
+            axes[panel].plot(grid, mid, color=colours[j], label=variant)
+            axes[panel].fill_between(grid, lo, hi, color=colours[j], alpha=0.15, lw=0)
+    axes[0].set(xlabel="search time (s)", ylabel="plans with a solution (%)", ylim=(0, 105),
+                title="time to first solution")
+    axes[1].set(xlabel="search time (s)", ylabel="best cost / final best cost", title="best cost (median, IQR)")
+    if with_length:
+        axes[2].set(xlabel="search time (s)", ylabel="path length of the best solution (mm)",
+                    title="best solution's length (median, IQR)")
+    axes[0].legend(fontsize=7)
+    fig.suptitle("anytime behaviour of the search (curves where at least half of a variant's plans have a solution)",
+                 fontsize=9)
     return fig

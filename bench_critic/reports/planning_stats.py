@@ -132,7 +132,7 @@ def convergence_bullet(plans: pd.DataFrame, variants: list[str]) -> list[str]:
         rel = []
         for _, r in p.iterrows():
             trace = json.loads(r["best_cost_trace"]) if isinstance(r["best_cost_trace"], str) else []
-            half = [c for it, _, c in trace if it <= r["iterations"] / 2]
+            half = [t[2] for t in trace if t[0] <= r["iterations"] / 2]
             if half and half[-1] > 0:
                 rel.append(100 * (1 - trace[-1][2] / half[-1]))
         if rel:

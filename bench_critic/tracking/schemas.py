@@ -172,7 +172,9 @@ PLANS = TableSchema("plans", _columns(
     ("nodes_per_s", "float64"), ("model_calls", "int64"), ("critic_calls", "int64"), ("solutions", "int64"),
     ("pruned", "int64"), ("invalid_candidates", "int64"),
     ("last_improvement_iteration", "int64", None, True), ("best_cost_trace", "str", None, True)))
-"""One row per plan (``experiments/planning.py``). ``best_cost_trace``: json ``[[iteration, time_s, cost], ...]``."""
+"""One row per plan (``experiments/planning.py``). ``best_cost_trace``: json
+``[[iteration, time_s, cost, path_length_mm], ...]`` at each improvement of the best solution (runs before the
+length was traced hold the first three)."""
 
 ROLLOUTS = TableSchema("rollouts", _columns(
     *_PLAN_IDS, ("rollout", "int64"), ("success", "bool"), ("outcome", "str", OUTCOMES), ("rmse_mm", "float64"),
