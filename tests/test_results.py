@@ -1,0 +1,60 @@
+"""The committed results stand alone: each rebuilds its report byte-identically from what is committed, and a
+planning result's recording (committed when at most 10 MB) opens with ``bench-critic replay``."""
+
+from __future__ import annotations
+
+import filecmp
+import shutil
+
+import pytest
+
+from bench_critic.cli import main
+from bench_critic.tracking.recording import COMMIT_LIMIT_BYTES
+from bench_critic.tracking.rundir import read_manifest
+
+from conftest import ROOT
+
+RESULTS = sorted(p for p in (ROOT / "results").glob("*/default") if (p / "manifest.json").is_file())
+PLANNING = [p for p in RESULTS if read_manifest(p)["kind"] in ("planning", "plan_ranking")]
+# Reports whose rebuild takes long (bootstrap intervals over many plans) are rebuilt by tests/test_kinds.py's
+# shrunk runs instead; the others are rebuilt here from the committed files.
+SLOW = {"plan_ranking", "plan_ranking_repaired"}
+
+
+def test_there_are_committed_results():
+    assert len(RESULTS) >= 10 and len(PLANNING) >= 4
+
+
+@pytest.mark.parametrize("result", [p for p in RESULTS if p.parent.name not in SLOW], ids=lambda p: p.parent.name)
+def test_a_committed_report_rebuilds_byte_identically(result, tmp_path):
+    out = tmp_path / "rebuilt"
+    assert main(["report", str(result), "--out", str(out)]) == 0
+    rebuilt = sorted(p.name for p in out.iterdir() if p.suffix in (".md", ".csv", ".tex", ".png", ".pdf"))
+    assert "report.md" in rebuilt or "summary.md" in rebuilt
+    match, mismatch, errors = filecmp.cmpfiles(result, out, rebuilt, shallow=False)
+    assert mismatch == [] and errors == []
+
+
+@pytest.mark.parametrize("result", PLANNING, ids=lambda p: p.parent.name)
+def test_a_planning_result_carries_its_recording_or_says_why_not(result, capsys):
+    recording = result / "recording.rrd"
+    code = main(["replay", str(result), "--print-only"])
+    captured = capsys.readouterr()
+    if recording.is_file():
+        assert recording.stat().st_size <= COMMIT_LIMIT_BYTES
+        assert code == 0 and str(recording) in captured.out
+    else:
+        assert read_manifest(result).get("recording_bytes", COMMIT_LIMIT_BYTES + 1) > COMMIT_LIMIT_BYTES
+        assert code == 1 and "committed results carry their recording only up to 10 MB" in captured.err
+
+
+def test_at_least_one_committed_recording_replays():
+    assert any((p / "recording.rrd").is_file() for p in PLANNING)
+
+
+def test_a_result_without_a_manifest_or_recording_gets_a_clear_message(tmp_path, capsys):
+    assert main(["replay", str(tmp_path / "nowhere"), "--print-only"]) == 1
+    assert "no such run directory" in capsys.readouterr().err
+    shutil.copy(RESULTS[0] / "manifest.json", tmp_path / "manifest.json")
+    assert main(["replay", str(tmp_path), "--print-only"]) == 1
+    assert "recording" in capsys.readouterr().err
