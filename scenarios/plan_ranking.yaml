@@ -13,7 +13,7 @@ planning:
   # of roughly +-0.15.
   seeds: 60
 ranking:
-  critics: [CRITIC, H-CRITIC, EXACT-GP, ENSEMBLE, MC-DROPOUT]
+  critics: [CRITIC, H-CRITIC, EXACT-GP, ENSEMBLE, MC-DROPOUT, H-CRITIC-R]
 profiles:
   quick:
     planning:

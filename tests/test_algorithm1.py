@@ -56,3 +56,41 @@ def test_longer_horizons_have_larger_errors_on_average(samples):
 def test_make_queries_shapes():
     q = make_queries(np.zeros((3, 4)), np.zeros((3, 2)), [1, 2, 3], np.ones((3, 40, 2)))
     assert q.shape == (3, 87) and np.array_equal(q[:, 6], [1, 2, 3])
+
+
+def test_held_windows_carry_no_action_change_and_keep_the_targets(quick_data, quick_model, samples):
+    ds, _, _, held_out = quick_data
+    critic = ds.subset(held_out)
+    held = generate(quick_model, critic, 300, (1, 20), 40, np.random.default_rng(0), windows="held")
+    assert len(held) == 300 and np.all(held.changes_future == 0)
+    assert np.mean(samples.changes_future > 0) > 0.1  # the paper's windows do hold changes
+    for i in range(0, 300, 30):
+        fut, hist = reference_sample(quick_model, critic, int(held.episode[i]), int(held.start[i]),
+                                     int(held.steps[i]), 40)
+        assert held.error_future[i] == pytest.approx(fut, abs=1e-3)
+        assert held.error_history[i] == pytest.approx(hist, abs=1e-3)
+    # the paper's windows are the default, drawn exactly as before the option existed
+    again = generate(quick_model, critic, 400, (1, 20), 40, np.random.default_rng(0), windows="all")
+    assert np.array_equal(again.start, samples.start) and np.array_equal(again.error_future, samples.error_future)
+    with pytest.raises(ValueError, match="windows must be one of all, held"):
+        generate(quick_model, critic, 10, (1, 20), 40, np.random.default_rng(0), windows="some")
+
+
+def test_window_errors_of_one_trajectory_equal_the_slow_reference(quick_data, quick_model):
+    from bench_critic.critics.algorithm1 import window_errors
+    from bench_critic.models.evaluate import regular_transitions
+
+    ds, _, _, held_out = quick_data
+    critic = ds.subset(held_out)
+    episode = int(critic.episode_ids[0])
+    tr = regular_transitions(critic.subset([episode]))
+    states, actions = np.vstack([tr.states, tr.next_states[-1:]]), tr.actions
+    starts = np.array([0, 3, 17, 45, len(actions) - 12])
+    steps = np.array([5, 12, 1, 20, 12])
+    future, history = window_errors(quick_model, states, actions, starts, steps, 40)
+    for j, n, f, h in zip(starts, steps, future, history, strict=True):
+        fut, hist = reference_sample(quick_model, critic, episode, int(j), int(n), 40)
+        assert f == pytest.approx(fut, abs=1e-3) and h == pytest.approx(hist, abs=1e-3)
+    assert history[0] == pytest.approx(0.0, abs=1e-5)  # no history before the first step
+    with pytest.raises(ValueError, match="runs past"):
+        window_errors(quick_model, states, actions, np.array([len(actions) - 2]), np.array([5]), 40)

@@ -61,6 +61,13 @@ def test_every_registered_kind_runs_its_shipped_scenario(kind, quick_scenario, q
     text = report.read_text()
     assert len(text) > 200 and sc.name in text
     assert "instrument" in text.lower()
+    if kind == "plan_ranking":  # every executed segment is scored by every ranking critic
+        from bench_critic.tracking.schemas import EDGES
+        from bench_critic.tracking.tables import read_table
+
+        edges = read_table(tmp_path / "run" / EDGES.name, EDGES)
+        assert set(edges["critic"]) == {"CRITIC", "MC-DROPOUT"} and (edges["actual_mm"] >= 0).all()
+        assert "## Calibration on executed tree edges" in text
     # The report rebuilds from what the run stored, to the same text.
     get_kind(kind).report(tmp_path / "run")
     assert report.read_text() == text

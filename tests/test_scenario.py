@@ -158,3 +158,11 @@ def test_cli_validate_reports_every_bad_file(tmp_path):
                          capture_output=True, text=True)
     assert res.returncode == 2
     assert f"{a}" in res.stderr and f"{b}" in res.stderr and "hand.gasp: unknown field" in res.stderr
+
+
+def test_the_duration_match_study_uses_one_hold_distribution_everywhere():
+    sc = load_scenario(SCENARIOS / "duration_match.yaml", "default")
+    holds = tuple(sc.data.policy.hold_steps)
+    assert tuple(sc.planning.planner.duration) == holds == tuple(sc.critics.n_range) == (5, 30)
+    assert sc.critics.windows == "held"
+    assert load_scenario(SCENARIOS / "horseshoe.yaml", "default").critics.windows == "all"  # the paper's

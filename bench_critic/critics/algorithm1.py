@@ -37,6 +37,8 @@ FORMAT_VERSION = 1
 # What a critic predicts: the model's error over the next n steps, or (Algorithm 1's H-CRITIC target) that plus
 # its error over the n_h steps that led to the query's state.
 TARGETS = ("future", "future+history")
+# Which windows Algorithm 1 samples: all (the paper), or only those whose action is held for the n steps.
+WINDOWS = ("all", "held")
 
 
 @dataclass(frozen=True)
@@ -127,22 +129,47 @@ def _masked_position_rmse(pred: np.ndarray, truth: np.ndarray, mask: np.ndarray)
     return np.sqrt(sq.sum(axis=1) / np.maximum(mask.sum(axis=1), 1))
 
 
+def _draw(ep: _Episodes, usable: np.ndarray, samples: int, n_range: tuple[int, int], rng: np.random.Generator,
+          held: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(episode row, n, j) of ``samples`` windows; with ``held``, only windows whose action u_j is held for all
+    n steps (drawn in rounds and kept in drawing order until there are enough)."""
+    lo, hi = n_range
+    which, n, j = (np.zeros(0, int) for _ in range(3))
+    for _ in range(1000):
+        w = usable[rng.integers(0, len(usable), samples)]
+        length = ep.lengths[w]
+        nn = rng.integers(lo, np.minimum(hi, length) + 1)
+        jj = (rng.random(samples) * (length - nn + 1)).astype(int)  # uniform in [0, L - n]
+        if held:
+            first = ep.starts[w] + jj
+            steps = np.arange(hi)
+            idx = np.minimum(first[:, None] + steps[None], (ep.starts + ep.lengths)[w][:, None] - 1)
+            same = np.all(ep.actions[idx] == ep.actions[first][:, None], axis=2) | (steps[None] >= nn[:, None])
+            keep = same.all(axis=1)
+            w, nn, jj = w[keep], nn[keep], jj[keep]
+        which, n, j = np.concatenate([which, w]), np.concatenate([n, nn]), np.concatenate([j, jj])
+        if len(which) >= samples:
+            return which[:samples], n[:samples], j[:samples]
+    raise ValueError(f"H_critic holds too few windows of {lo}-{hi} steps with one held action for {samples} samples")
+
+
 def generate(model, dataset: Dataset, samples: int, n_range: tuple[int, int], n_history: int,
-             rng: np.random.Generator) -> CriticSamples:
+             rng: np.random.Generator, windows: str = "all") -> CriticSamples:
     """Algorithm 1 over ``dataset`` (H_critic) with the transition ``model``: ``samples`` samples.
 
     Episodes are drawn uniformly among those with at least ``n_range[0]`` regular transitions; n uniformly
-    in ``n_range`` (capped by the episode's length); j uniformly in [0, L - n].
+    in ``n_range`` (capped by the episode's length); j uniformly in [0, L - n]. ``windows`` ``"all"`` is the
+    paper's (a window may hold action changes although its query (x_j, u_j, n) says u_j is applied n times);
+    ``"held"`` keeps only windows whose action is held for all n steps -- what the planner's queries are.
     """
+    if windows not in WINDOWS:
+        raise ValueError(f"windows must be one of {', '.join(WINDOWS)}, got {windows!r}")
     lo, hi = n_range
     ep = _layout(dataset)
     usable = np.flatnonzero(ep.lengths >= lo)
     if len(usable) == 0:
         raise ValueError(f"no H_critic episode has {lo} regular transitions")
-    which = usable[rng.integers(0, len(usable), samples)]
-    length = ep.lengths[which]
-    n = rng.integers(lo, np.minimum(hi, length) + 1)
-    j = (rng.random(samples) * (length - n + 1)).astype(int)  # uniform in [0, L - n]
+    which, n, j = _draw(ep, usable, samples, n_range, rng, held=windows == "held")
     base = ep.starts[which]
 
     # future: x_j and the recorded actions u_j .. u_{j+m_h-1} (padding past n is masked out)
@@ -181,6 +208,30 @@ def generate(model, dataset: Dataset, samples: int, n_range: tuple[int, int], n_
     return CriticSamples(state=ep.states[base + j], action=action, steps=n, history=history,
                          error_future=err_f, error_history=err_h, episode=ep.ids[which], start=j,
                          changes_future=_changes(acts_f, mask_f[:, 1:]), changes_history=changes_h)
+
+
+def window_errors(model, states: np.ndarray, actions: np.ndarray, starts: np.ndarray, steps: np.ndarray,
+                  n_history: int) -> tuple[np.ndarray, np.ndarray]:
+    """Algorithm 1's (future, history) errors of windows of one recorded trajectory (``states`` (T+1, d), the
+    ``actions`` (T, 2) that made it): window w starts at ``starts[w]`` and runs ``steps[w]`` recorded actions;
+    its history is the ``n_history`` steps before it (fewer at the start). Same conventions as ``generate``."""
+    starts, steps = np.asarray(starts, int), np.asarray(steps, int)
+    if len(starts) == 0:
+        return np.zeros(0), np.zeros(0)
+    if np.any(starts + steps > len(actions)):
+        raise ValueError("a window runs past the trajectory's recorded actions")
+
+    def errors(first: np.ndarray, count: np.ndarray, width: int) -> np.ndarray:
+        k = np.arange(width + 1)
+        mask = k[None] <= count[:, None]
+        idx = np.where(mask, first[:, None] + k[None], first[:, None])
+        acts = np.where(mask[:, 1:, None], actions[np.minimum(idx[:, :-1], len(actions) - 1)], 0.0)
+        return _masked_position_rmse(model.rollout(states[first], acts), states[idx], mask)
+
+    future = errors(starts, steps, int(steps.max()))
+    h = np.minimum(n_history, starts)
+    history = errors(starts - h, h, n_history) if n_history > 0 else np.zeros(len(starts))
+    return future, history
 
 
 def reference_sample(model, dataset: Dataset, episode: int, j: int, n: int, n_history: int) -> tuple[float, float]:

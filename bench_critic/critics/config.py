@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 from pydantic import Field, SerializeAsAny, field_validator, model_validator
 
@@ -18,6 +18,9 @@ class CriticsConfig(Strict):
     # Algorithm 1: n in [m_l, m_h] steps of future, n_h past actions (the paper's 40).
     n_range: tuple[PositiveInt, PositiveInt] = (1, 20)
     n_history: Annotated[int, Field(ge=0, le=MAX_COUNT)] = 40
+    # Algorithm 1's windows: all (the paper's: 40 % of them hold an action change their query does not carry) or
+    # held (only windows whose action is held for all n steps, as every planner query is).
+    windows: Literal["all", "held"] = "all"
     samples: PositiveInt = 20_000
     # Fraction of the H_critic episodes the critics may use (the rest is their held-out test set).
     data_fraction: Annotated[float, Field(gt=0, le=1)] = 1.0

@@ -104,7 +104,9 @@ def samples_key(model_key: str | None, episodes, count: int, sc: Scenario, name:
     cfg = sc.critics
     return config_hash({"format": algorithm1.FORMAT_VERSION, "model": model_key,
                         "episodes": [int(e) for e in episodes], "count": count, "n_range": list(cfg.n_range),
-                        "n_history": cfg.n_history, "seed": sc.seed, "name": name})
+                        "n_history": cfg.n_history, "seed": sc.seed, "name": name,
+                        # only where it is not the paper's, so that the paper's samples keep their keys
+                        **({"windows": cfg.windows} if cfg.windows != "all" else {})})
 
 
 def _fits(samples: CriticSamples, count: int, n_history: int, model: TransitionModel) -> bool:
@@ -127,7 +129,7 @@ def critic_samples(model: TransitionModel, dataset: Dataset, episodes, count: in
         if cached is not None and _fits(cached, count, cfg.n_history, model):
             return cached
     samples = generate(model, dataset.subset(episodes), count, cfg.n_range, cfg.n_history,
-                       generator(sc.seed, f"algorithm1:{name}"))
+                       generator(sc.seed, f"algorithm1:{name}"), cfg.windows)
     if path is not None:
         _save(path, samples)
     return samples

@@ -28,6 +28,7 @@ class Rollout:
     index: int
     outcome: str
     positions: np.ndarray  # (T' + 1, 2) tracked object positions
+    states: np.ndarray  # (T' + 1, d) the hand's full recorded states (positions and loads)
     rmse_mm: float
     final_distance_mm: float
 
@@ -64,6 +65,6 @@ def roll_out(hand_config: HandConfig, seed: int, actions: np.ndarray, planned: n
             hand.reset(stream(seed, "rollout", *stream_index, k))
             traj = hand.rollout(actions)
             xy = traj.states[:, :2]
-            out.append(Rollout(k, outcome_of(xy, traj.failure, problem), xy, tracking_rmse(xy, planned),
-                               float(problem.goal_distance(xy[-1]))))
+            out.append(Rollout(k, outcome_of(xy, traj.failure, problem), xy, traj.states,
+                               tracking_rmse(xy, planned), float(problem.goal_distance(xy[-1]))))
     return out

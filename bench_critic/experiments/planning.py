@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bench_critic.critics.algorithm1 import window_errors
 from bench_critic.critics.registry import make_critic
 from bench_critic.critics.setup import CriticSetup, critic_context, prepare
 from bench_critic.data.episodes import STATE_NAMES
@@ -40,7 +41,7 @@ from bench_critic.scenario import Scenario
 from bench_critic.seeding import generator, stream
 from bench_critic.tracking.atomic import atomic_write_text
 from bench_critic.tracking.rundir import RunDir
-from bench_critic.tracking.schemas import PATHS, PLANS, ROLLOUTS, SCORES
+from bench_critic.tracking.schemas import EDGES, PATHS, PLANS, ROLLOUTS, SCORES
 from bench_critic.tracking.tables import read_table, write_table
 
 
@@ -139,16 +140,46 @@ def built_critic(setup: PlanningSetup, sc: Scenario, cache_root: str | Path, nam
     return setup.built[name]
 
 
-def segment_scores(plan: Plan, cost: CriticEdges) -> np.ndarray:
-    """The critic's edge value of each of the plan's segments, with the actions before each as history."""
+def segment_starts(plan: Plan) -> np.ndarray:
+    """The step at which each of the plan's segments starts."""
+    return np.concatenate([[0], np.cumsum(plan.segment_durations)[:-1]]).astype(int)
+
+
+def segment_scores(plan: Plan, cost: CriticEdges, states: np.ndarray | None = None, which=slice(None)) -> np.ndarray:
+    """The critic's edge value of the plan's segments (``which`` of them), with the actions before each as
+    history, from the planned states at their starts (or ``states``: e.g. where a rollout actually was)."""
     if not plan.solved:
         return np.zeros(0)
-    starts = np.concatenate([[0], np.cumsum(plan.segment_durations)[:-1]])
+    starts = segment_starts(plan)[which]
     histories = None
     if cost.n_history:
         padded = np.concatenate([np.zeros((cost.n_history, 2)), plan.actions])
-        histories = np.stack([padded[t:t + cost.n_history] for t in starts])
-    return cost.edge(plan.states[starts], plan.segment_actions, plan.segment_durations, histories, None)
+        histories = np.stack([padded[t:t + cost.n_history] for t in starts]).reshape(len(starts), cost.n_history, 2)
+    return cost.edge(plan.states[starts] if states is None else states, plan.segment_actions[which],
+                     plan.segment_durations[which], histories, None)
+
+
+def executed_edges(plan: Plan, rollout, model, critics: dict, n_h: int, ids: dict) -> list[dict]:
+    """Each segment a rollout executed in full, as a tree edge the hand actually ran: the model's actual
+    (future, history) errors over it from the rollout's own state (Algorithm 1's conventions), and each critic's
+    prediction for it from that state and from the planned state (what the planner asked)."""
+    starts, durations = segment_starts(plan), plan.segment_durations
+    done = np.flatnonzero(starts + durations <= len(rollout.states) - 1)
+    if not len(done):
+        return []
+    future, history = window_errors(model, rollout.states, plan.actions[:len(rollout.states) - 1], starts[done],
+                                    durations[done], n_h)
+    rows = []
+    for name, critic in critics.items():
+        cost = CriticEdges(None, critic, n_h)
+        real = segment_scores(plan, cost, rollout.states[starts[done]], done)
+        planned = segment_scores(plan, cost, None, done)
+        actual = future + history if critic.target == "future+history" else future
+        rows += [{**ids, "rollout": rollout.index, "segment": int(j), "steps": int(durations[j]), "critic": name,
+                  "target": critic.target, "actual_mm": float(a), "predicted_real_mm": float(r),
+                  "predicted_planned_mm": float(q), "error_future_mm": float(f), "error_history_mm": float(h)}
+                 for j, a, r, q, f, h in zip(done, actual, real, planned, future, history, strict=True)]
+    return rows
 
 
 # ---------------------------------------------------------------------- cells
@@ -198,21 +229,23 @@ def run_cell(cell: Cell) -> dict[str, list[dict]]:
     paths = [{**ids, "kind": "plan", "rollout": -1, "step": t, "x_mm": x, "y_mm": y,
               "critic": float(yard[t]) if t < len(yard) else float("nan"), "outcome": ""}
              for t, (x, y) in enumerate(plan.states[:, :2])] if plan.solved else []
-    rollouts = []
+    rollouts, edges = [], []
+    scoring = {name: built_critic(setup, sc, cell.cache_root, name) for name in cell.score_with}
     if plan.solved:
         for r in roll_out(sc.hand, sc.seed, plan.actions, plan.states, problem, cfg.rollouts,
                           (cell.goal, cell.seed)):
+            edges += executed_edges(plan, r, setup.critics.model, scoring, n_h, ids)
             rollouts.append({**ids, "rollout": r.index, "success": r.success, "outcome": r.outcome,
                              "rmse_mm": r.rmse_mm, "final_distance_mm": r.final_distance_mm,
                              "steps_executed": len(r.positions) - 1})
             paths += [{**ids, "kind": "rollout", "rollout": r.index, "step": t, "x_mm": x, "y_mm": y,
                        "critic": float("nan"), "outcome": r.outcome} for t, (x, y) in enumerate(r.positions)]
     scores = []
-    for name in cell.score_with if plan.solved else ():
-        values = segment_scores(plan, CriticEdges(None, built_critic(setup, sc, cell.cache_root, name), n_h))
+    for name, critic in scoring.items() if plan.solved else ():
+        values = segment_scores(plan, CriticEdges(None, critic, n_h))
         scores.append({**ids, "critic": name, "sum_mm": float(values.sum()), "mean_mm": float(values.mean()),
                        "weighted_mm": float(np.average(values, weights=plan.segment_durations))})
-    return {"plans": [plan_row], "rollouts": rollouts, "paths": paths, "scores": scores}
+    return {"plans": [plan_row], "rollouts": rollouts, "paths": paths, "scores": scores, "edges": edges}
 
 
 def cells(sc: Scenario, cache_root: str | Path, n_goals: int, score_with: tuple[str, ...] = ()) -> list[Cell]:
@@ -240,13 +273,14 @@ def plan_and_record(sc: Scenario, run_dir: RunDir, cache_root: str | Path, execu
     specs = [p.spec(g) for g, p in enumerate(problems)]  # what reports and the recording draw
     atomic_write_text(run_dir.path / "problem.json", json.dumps({"problems": specs}, indent=1))
     todo = cells(sc, cache_root, len(problems), score_with)
-    out: dict[str, list[dict]] = {"plans": [], "rollouts": [], "paths": [], "scores": []}
+    out: dict[str, list[dict]] = {"plans": [], "rollouts": [], "paths": [], "scores": [], "edges": []}
     with run_dir.stage("plan_and_roll_out"):
         for res in run_dir.map_cells("plan_and_roll_out", run_cell, todo, [c.plan_id for c in todo], executor,
                                      progress):
             for k in out:
                 out[k] += res[k]
-    tables = {s.name: s.frame(out[s.name]) for s in (PLANS, ROLLOUTS, PATHS, *((SCORES,) if score_with else ()))}
+    tables = {s.name: s.frame(out[s.name])
+              for s in (PLANS, ROLLOUTS, PATHS, *((SCORES, EDGES) if score_with else ()))}
     for name, table in tables.items():
         write_table(table, run_dir.path / name)
     with run_dir.stage("recording"):

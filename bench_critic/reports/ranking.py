@@ -19,9 +19,10 @@ from scipy.stats import spearmanr
 
 from bench_critic.models.classifier import roc_auc
 from bench_critic.reports.common import fmt_interval, fmt_number, report_header, write_report
+from bench_critic.reports.edge_calibration import edge_calibration_markdown, edge_calibration_table
 from bench_critic.reports.latex import write_report_table
 from bench_critic.tracking.rundir import read_manifest
-from bench_critic.tracking.schemas import PLANS, ROLLOUTS, SCORES
+from bench_critic.tracking.schemas import EDGES, PLANS, ROLLOUTS, SCORES
 from bench_critic.tracking.tables import read_table
 
 BASELINES = {"path_length_mm": "path length (mm)", "planned_steps": "planned steps"}
@@ -33,6 +34,13 @@ TEX_HEADERS = {"score": "score", "plans": "plans",
                **{f"{m}{end}": (name, label) for m, name in MEASURES.items()
                   for end, label in (("", "estimate"), ("_low", "CI low"), ("_high", "CI high"))}}
 TEX_FORMATS = {column: "{:.2f}" for column, header in TEX_HEADERS.items() if isinstance(header, tuple)}
+EDGE_HEADERS = {"critic": "critic", "target": "target", "plans": "plans", "edges": "edges",
+                **{f"spearman_{k}{end}": (f"Spearman, {k} state", label) for k in ("real", "planned")
+                   for end, label in (("", "estimate"), ("_low", "CI low"), ("_high", "CI high"))},
+                "mean_predicted_mm": ("mean error (mm)", "predicted"), "mean_actual_mm": ("mean error (mm)", "actual"),
+                "ratio": "ratio"}
+EDGE_FORMATS = {c: "{:.2f}" for c in EDGE_HEADERS if c.startswith("spearman") or c == "ratio"} | {
+    "mean_predicted_mm": "{:.3f}", "mean_actual_mm": "{:.3f}"}
 
 
 def _plan_table(plans: pd.DataFrame, rollouts: pd.DataFrame, scores: pd.DataFrame) -> pd.DataFrame:
@@ -44,6 +52,15 @@ def _plan_table(plans: pd.DataFrame, rollouts: pd.DataFrame, scores: pd.DataFram
     wide.columns = [f"{critic}:{stat}" for stat, critic in wide.columns]
     out = solved[list(BASELINES)].join(per, how="inner").join(wide, how="left")
     out["success_rate"] = out["successes"] / out["rollouts"]
+    steps = out["planned_steps"].to_numpy(float)
+    for column in [c for c in out.columns if c.endswith(":sum_mm")]:  # the critic beyond the plan's length
+        values = out[column].to_numpy(float)
+        ok = np.isfinite(values)
+        residual = np.full(len(values), np.nan)
+        if ok.sum() > 2 and np.ptp(steps[ok]) > 0:
+            slope, intercept = np.polyfit(steps[ok], values[ok], 1)
+            residual[ok] = values[ok] - (slope * steps[ok] + intercept)
+        out[f"{column} | steps"] = residual
     return out
 
 
@@ -109,6 +126,12 @@ def write_ranking_report(run_dir: str | Path) -> str:
         lines.append(f"| {r['score']} | {r['plans']} | " + " | ".join(cells) + " |")
     lines += ["", "Scores: `CRITIC:sum_mm` is the critic's predicted error summed over the plan's segments, `mean_mm` "
               "its mean over segments (the paper's moving average at the plan's end), `weighted_mm` the mean "
-              "weighted by each segment's steps. Intervals: percentile bootstrap over plans (2,000 resamples)."]
+              "weighted by each segment's steps; `| steps` marks a score with the planned steps partialled out "
+              "(the residual of a least-squares line of the score on the planned steps): what the critic tells "
+              "beyond the plan's length. Intervals: percentile bootstrap over plans (2,000 resamples).", ""]
+    if (run_dir / f"{EDGES.name}.parquet").is_file():
+        calibration = edge_calibration_table(read_table(run_dir / EDGES.name, EDGES), seed=int(manifest["seed"]))
+        write_report_table(calibration, run_dir / "edge_calibration", EDGE_HEADERS, EDGE_FORMATS)
+        lines += edge_calibration_markdown(calibration)
     return write_report(run_dir, lines)
 

@@ -211,3 +211,11 @@ SCORES = TableSchema("scores", _columns(
     *_PLAN_IDS, ("critic", "str"), ("sum_mm", "float64"), ("mean_mm", "float64"), ("weighted_mm", "float64")))
 """One row per (solved plan, critic) of a plan-ranking run: the critic's edge values along the plan's segments,
 summed, averaged and averaged weighted by the segments' steps."""
+
+EDGES = TableSchema("edges", _columns(
+    *_PLAN_IDS, ("rollout", "int64"), ("segment", "int64"), ("steps", "int64"), ("critic", "str"), ("target", "str"),
+    ("actual_mm", "float64"), ("predicted_real_mm", "float64"), ("predicted_planned_mm", "float64"),
+    ("error_future_mm", "float64"), ("error_history_mm", "float64")))
+"""One row per (segment a rollout executed in full, critic) of a plan-ranking run: the model's actual error over
+that tree edge from the rollout's own state (the critic's target: future, or future + history), the critic's
+prediction from that state and from the planned one, and the two error parts (mm)."""
