@@ -249,3 +249,29 @@ def build_h_critic(ctx: CriticContext, options: LocalGPOptions) -> GPCritic:
                   summary="the H-CRITIC repaired: neighbours in the kernel's metric, block-wise start, future target")
 def build_h_critic_repaired(ctx: CriticContext, options: RepairedOptions) -> GPCritic:
     return build_local(ctx, True, options)
+
+
+# Each repair alone, for the ablation that tells which of them matters (scenarios/critic_repairs.yaml).
+class KernelNeighboursOptions(LocalGPOptions):
+    """H-CRITIC with only its neighbours found in the kernel's metric."""
+
+    neighbours: Literal["standardized", "kernel"] = "kernel"
+
+
+class BlockwiseInitOptions(LocalGPOptions):
+    """H-CRITIC with only its lengthscales started block-wise."""
+
+    init: Literal["uniform", "blockwise"] = "blockwise"
+
+
+class FutureTargetOptions(LocalGPOptions):
+    """H-CRITIC with only its target the future error."""
+
+    target: Literal["paper", "future"] = "future"
+
+
+for _name, _options, _what in (("H-CRITIC+KNN", KernelNeighboursOptions, "neighbours in the kernel's metric"),
+                               ("H-CRITIC+INIT", BlockwiseInitOptions, "block-wise lengthscale start"),
+                               ("H-CRITIC+FUT", FutureTargetOptions, "future-only target")):
+    CRITICS.register(_name, build_h_critic_repaired, config=_options,
+                     summary=f"the H-CRITIC with one repair: {_what}")
