@@ -1,4 +1,5 @@
-"""The ``bench-critic`` command: ``validate``, ``list``, ``collect``, ``run``, ``report``, ``replay``, ``cache``."""
+"""The ``bench-critic`` command: ``validate``, ``list``, ``collect``, ``run``, ``report``, ``compare``, ``replay``,
+``cache``."""
 
 from __future__ import annotations
 
@@ -232,6 +233,15 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from bench_critic.reports.compare import write_comparison
+
+    table = write_comparison(args.run_dirs, args.out, _command(args))
+    print(f"{len(table)} rows from {table['run'].nunique()} planning runs: {args.out}/comparison.csv, "
+          f"{args.out}/README.md")
+    return 0
+
+
 def _add_set(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override one field after the profile's overrides, e.g. --set planning.seeds=20 or "
@@ -313,6 +323,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--recording", action="store_true",
                    help="also rewrite the Rerun recording from the stored tables (planning runs)")
     p.set_defaults(func=_cmd_report)
+    p = sub.add_parser("compare", help="gather finished planning runs into one table and a leaderboard")
+    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR", help="run directories (others than finished planning "
+                                                                  "runs are listed as left out)")
+    p.add_argument("--out", default="comparison", help="where comparison.csv/.parquet and README.md go "
+                                                       "(default comparison/)")
+    p.add_argument("--command-line", default=None, help=argparse.SUPPRESS)
+    p.set_defaults(func=_cmd_compare)
     p = sub.add_parser("instrument", help="measure the hand behind finished runs (instrument.json) and rebuild "
                                           "their reports")
     p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR", help="finished run directories")

@@ -1,0 +1,144 @@
+"""One results database across runs (``bench-critic compare RUN_DIR... --out DIR``).
+
+Every finished planning run directory (its stored tables and manifest) becomes rows of one table, one row per
+(run, variant), keyed by hand, scenario, planner, cost, critic, profile and commit, as OMPL's benchmark database
+keys its runs: plans and solved plans, the rollout success rate (a plan's share of rollouts that reached the goal,
+an unsolved plan 0, averaged over plans) with a percentile bootstrap over plans, the RMSE of the successful
+rollouts, the path length of the solved plans, the median time to the first solution, and the variant's paired
+difference from its run's STANDARD (BCa interval over plan pairs, sign-flip permutation p-value,
+``planning_stats.paired_comparison``). ``comparison.csv`` / ``.parquet`` hold the table, ``README.md`` the
+leaderboard: one table per (scenario, hand, profile), variants by success.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from bench_critic.planning.interfaces import DEFAULT_PLANNER
+from bench_critic.planning.variants import VariantSpec
+from bench_critic.reports.common import fmt_interval, fmt_number
+from bench_critic.reports.intervals import bootstrap_mean_ci
+from bench_critic.reports.planning_stats import paired_comparison
+from bench_critic.tracking.atomic import atomic_write_text
+from bench_critic.tracking.rundir import read_manifest
+from bench_critic.tracking.schemas import PLANS, ROLLOUTS
+from bench_critic.tracking.tables import read_table, write_table
+
+PLANNING_KINDS = ("planning", "plan_ranking")
+KEYS = ["scenario", "hand", "planner", "variant", "cost", "critic", "profile", "commit"]
+COLUMNS = [*KEYS, "run", "plans", "solved", "rollouts", "success_pct", "success_ci_low", "success_ci_high",
+           "rmse_mm", "path_length_mm", "median_time_to_first_s", "diff_pts", "diff_ci_low", "diff_ci_high",
+           "p_value"]
+
+
+def _variant_keys(resolved: dict) -> dict[str, tuple[str, str]]:
+    """variant name -> (cost name, critic or '') from a resolved scenario."""
+    out = {}
+    for v in resolved["planning"]["variants"]:
+        spec = VariantSpec.model_validate(v)
+        out[spec.name] = (spec.cost.name, spec.critic or "")
+    return out
+
+
+def run_rows(run_dir: str | Path) -> list[dict]:
+    """The comparison rows of one finished planning run (ValueError when it is not one); intervals and tests are
+    seeded with the run's seed, as its own report's are (so the numbers agree)."""
+    run_dir = Path(run_dir)
+    manifest = read_manifest(run_dir)
+    if manifest.get("status") != "complete":
+        raise ValueError(f"{run_dir}: the run is not complete (status {manifest.get('status')!r})")
+    if manifest.get("kind") not in PLANNING_KINDS:
+        raise ValueError(f"{run_dir}: a {manifest.get('kind')!r} run, not a planning run")
+    resolved, seed = manifest["resolved"], int(manifest.get("seed", 0))
+    plans = read_table(run_dir / PLANS.name, PLANS)
+    rollouts = read_table(run_dir / ROLLOUTS.name, ROLLOUTS)
+    rate = rollouts.assign(success=rollouts["success"].astype(bool)).groupby("plan_id")["success"].mean()
+    paired = paired_comparison(plans, rollouts, seed=seed).set_index("variant")
+    variants = _variant_keys(resolved)
+    base = {"scenario": manifest["scenario"], "hand": resolved["hand"]["model"],
+            # runs made before the planner registry held only the tree planner, recorded without its name
+            "planner": (resolved["planning"].get("planner") or {}).get("name", DEFAULT_PLANNER),
+            "profile": manifest["profile"],
+            "commit": str((manifest.get("git") or {}).get("commit") or "")[:8], "run": str(run_dir)}
+    rows = []
+    for variant, p in plans.groupby("variant", sort=False):
+        solved = p[p["status"] == "solved"]
+        r = rollouts[rollouts["plan_id"].isin(p["plan_id"])]
+        per_plan = 100 * p["plan_id"].map(rate).fillna(0.0).to_numpy(float)
+        mean, lo, hi, _ = bootstrap_mean_ci(per_plan, seed=seed)
+        good = r[r["success"].astype(bool)]["rmse_mm"]
+        d = paired.loc[variant] if variant in paired.index else None
+        cost, critic = variants.get(str(variant), ("", ""))
+        rows.append({**base, "variant": str(variant), "cost": cost, "critic": critic, "plans": len(p),
+                     "solved": len(solved), "rollouts": len(r), "success_pct": mean, "success_ci_low": lo,
+                     "success_ci_high": hi, "rmse_mm": float(good.mean()) if len(good) else np.nan,
+                     "path_length_mm": float(solved["path_length_mm"].mean()) if len(solved) else np.nan,
+                     "median_time_to_first_s": float(solved["time_to_first_s"].median()) if len(solved) else np.nan,
+                     "diff_pts": np.nan if d is None else float(d["success_diff_pts"]),
+                     "diff_ci_low": np.nan if d is None else float(d["ci_low_pts"]),
+                     "diff_ci_high": np.nan if d is None else float(d["ci_high_pts"]),
+                     "p_value": np.nan if d is None else float(d["p_value"])})
+    return rows
+
+
+def compare(run_dirs) -> tuple[pd.DataFrame, list[str]]:
+    """(the comparison table of every planning run among ``run_dirs``, a note per directory left out)."""
+    rows, skipped = [], []
+    for run_dir in run_dirs:
+        try:
+            rows += run_rows(run_dir)
+        except (ValueError, OSError) as err:
+            skipped.append(str(err))
+        except KeyError as err:
+            skipped.append(f"{run_dir}: its manifest lacks {err}")
+    return pd.DataFrame(rows, columns=COLUMNS), skipped
+
+
+def _p(p: float) -> str:
+    return "--" if not np.isfinite(p) else "< 0.001" if p < 0.001 else fmt_number(p, 3)
+
+
+def leaderboard(table: pd.DataFrame, skipped: list[str], command: str) -> str:
+    """The markdown leaderboard of a comparison table."""
+    lines = ["# Results: every committed planning run in one table", "",
+             f"Generated by `{command}` (bench_critic/reports/compare.py) from the runs' stored tables and "
+             "manifests; the whole table is `comparison.csv`. Success: a plan's share of rollouts that reached the "
+             "goal (an unsolved plan 0), mean over plans with a 95 % percentile bootstrap over plans; the "
+             "difference from the run's STANDARD is paired by goal and plan seed (95 % BCa interval over pairs, "
+             "two-sided sign-flip permutation p). RMSE over successful rollouts, path length over solved plans.",
+             ""]
+    for (scenario, hand, profile), t in table.groupby(["scenario", "hand", "profile"], sort=True):
+        t = t.sort_values("success_pct", ascending=False, kind="stable")
+        lines += [f"## {scenario} ({hand} hand, {profile} profile, planner {t['planner'].iloc[0]}, commit "
+                  f"{', '.join(sorted(set(t['commit'])))})", "",
+                  "| variant | cost | critic | plans (solved) | success (%) [95 %] | minus STANDARD (points) [95 %] "
+                  "| p | RMSE (mm) | path length (mm) | median time to first solution (s) |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        for r in t.to_dict("records"):
+            diff = ("--" if not np.isfinite(r["diff_pts"]) else
+                    f"{fmt_number(r['diff_pts'])} {fmt_interval(r['diff_ci_low'], r['diff_ci_high'])}")
+            lines.append(f"| {r['variant']} | {r['cost']} | {r['critic'] or '--'} | {r['plans']} ({r['solved']}) | "
+                         f"{fmt_number(r['success_pct'])} {fmt_interval(r['success_ci_low'], r['success_ci_high'])} "
+                         f"| {diff} | {_p(r['p_value'])} | "
+                         f"{fmt_number(r['rmse_mm'], 2)} | {fmt_number(r['path_length_mm'])} | "
+                         f"{fmt_number(r['median_time_to_first_s'], 2)} |")
+        lines.append("")
+    if skipped:
+        lines += ["Left out (not finished planning runs):", "", *[f"- {s}" for s in skipped], ""]
+    return "\n".join(lines)
+
+
+def write_comparison(run_dirs, out: str | Path, command: str) -> pd.DataFrame:
+    """Write ``comparison.{parquet,csv}`` and the ``README.md`` leaderboard into ``out``; return the table."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    table, skipped = compare(run_dirs)
+    if table.empty:
+        raise ValueError("no finished planning run among the directories given" +
+                         "".join(f"; {s}" for s in skipped[:3]))
+    write_table(table, out / "comparison")
+    atomic_write_text(out / "README.md", leaderboard(table, skipped, command) + "\n")
+    return table
