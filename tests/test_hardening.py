@@ -159,6 +159,16 @@ def test_a_goal_outside_the_workspace_fails_before_a_run_directory_exists(tmp_pa
     assert not (tmp_path / "cache" / "models").exists()
 
 
+def test_an_obstacle_outside_the_workspace_fails_before_a_run_directory_exists(tmp_path, capsys):
+    out = tmp_path / "run"
+    sets = [*TINY_SETS, "planning.goals.0.center=[0.0, -96.0]",
+            "planning.goals.0.obstacles=[{circle: {center: [300.0, 300.0], radius: 2.0}}]"]
+    code = main(["run", str(HORSESHOE), "--profile", "quick", *sum((["--set", s] for s in sets), []),
+                 "--cache-dir", str(tmp_path / "cache"), "--out", str(out), "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and "planning.goals[0].obstacles[0] lies outside the workspace" in err and not out.exists()
+
+
 def test_a_run_that_fails_in_a_stage_is_marked_failed_with_its_reason(tmp_path, capsys, monkeypatch):
     from bench_critic.experiments import planning
 

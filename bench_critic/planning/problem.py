@@ -117,6 +117,12 @@ class Problem:
         if not self.workspace.contains(self.goal_center):
             raise ProblemError(f"{self.name}: the goal centre {self.goal_center.tolist()} lies outside the workspace "
                                "(the positions the collected data visited)")
+        cells = self.workspace.cell_centres()
+        for k, ob in enumerate(self.obstacles):  # an obstacle nowhere near the workspace is a mistyped one
+            gap = float(obstacle_clearance([ob], cells).min()) if len(cells) else np.inf
+            if gap > self.workspace.cell_mm:
+                raise ProblemError(f"{self.name}.obstacles[{k}] lies outside the workspace (the nearest position "
+                                   f"the collected data visited is {gap:.1f} mm from it)")
         if not self.valid_positions(self.start[None, :2])[0]:
             raise ProblemError(f"{self.name}: the start {self.start[:2].tolist()} is not a valid position "
                                "(inside an obstacle's clearance or outside the workspace)")
