@@ -22,7 +22,7 @@ DEFAULT_CACHE = Path(os.environ.get("BENCH_CRITIC_CACHE", ".cache/bench-critic")
 def _check_file(path: str, hand: str | None, profile: str | None, sets, echo: bool) -> list[str]:
     """The errors of every (hand, profile) of a scenario file -- every registered hand and defined profile
     unless one is named; with ``echo``, a line per one that validates."""
-    errors = []
+    errors: dict[str, list[str]] = {}  # message -> the hands it holds for (one line for a mistake every hand shares)
     for h in sorted(HANDS) if hand is None else [hand]:
         for prof in PROFILES if profile is None else (profile,):
             try:
@@ -32,12 +32,12 @@ def _check_file(path: str, hand: str | None, profile: str | None, sets, echo: bo
                     continue
                 raise
             except ScenarioError as err:
-                errors.append(f"{err} (hand {h})")
+                errors.setdefault(str(err), []).append(h)
                 break
             if echo:
                 print(f"{path} [{h}, {prof}]: ok  (name {sc.name}, seed {sc.seed}, {sc.data.episodes} "
                       f"episodes, hash {sc.digest()})")
-    return errors
+    return [f"{message} (hand{'s' if len(hs) > 1 else ''} {', '.join(hs)})" for message, hs in errors.items()]
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:

@@ -177,7 +177,8 @@ def test_a_run_that_fails_in_a_stage_is_marked_failed_with_its_reason(tmp_path, 
 
     monkeypatch.setattr(planning, "plan_and_record", broken)
     out = tmp_path / "run"
-    sets = [*TINY_SETS, "planning.goals.0.center=[0.0, -96.0]"]  # inside the few cells 4 short episodes visit
+    # inside the few cells 4 short episodes visit, and no obstacle (the horseshoe lies outside them)
+    sets = [*TINY_SETS, "planning.goals.0.center=[0.0, -96.0]", "planning.goals.0.obstacles=[]"]
     code = main(["run", str(HORSESHOE), "--profile", "quick", *sum((["--set", s] for s in sets), []),
                  "--cache-dir", str(tmp_path / "cache"), "--out", str(out), "--no-progress"])
     err = capsys.readouterr().err
