@@ -61,3 +61,18 @@ def one_torch_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(before)
+
+
+def run_in_pool(sc, path, cache, workers: int = 2):
+    """Run scenario ``sc``'s kind into a new run directory at ``path`` on a pool of ``workers`` processes."""
+    from bench_critic.executors import LocalExecutor
+    from bench_critic.experiments import get_kind
+    from bench_critic.tracking.rundir import RunDir
+
+    run_dir = RunDir.create(sc, "test", path)
+    pool = LocalExecutor(workers)
+    try:
+        get_kind(sc.kind).run(sc, run_dir, cache, pool)
+    finally:
+        pool.close()
+    return path

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+
 import numpy as np
 import pytest
 from pydantic import ValidationError
@@ -11,6 +13,7 @@ from bench_critic.planning.geometry import Circle, Polygon, horseshoe, obstacle_
 from bench_critic.planning.interfaces import make_cost
 from bench_critic.planning.planner import Planner, TreePlannerConfig
 from bench_critic.planning.problem import Problem, ProblemError, Workspace
+from bench_critic.planning.tree_batch import ClearanceScreen
 
 SPEED = 1.0  # mm per step at |u_i| = 1
 OBSTACLE = Circle((0.0, 0.0), 8.0)
@@ -236,3 +239,201 @@ def test_the_risk_aware_cost_keeps_the_critics_margin_from_obstacles():
     assert obstacle_clearance([OBSTACLE], plan.states[:, :2]).min() >= margin - 1e-9
     inflated = shortest_around_disc(START, GOAL, OBSTACLE.center, OBSTACLE.radius + margin) - GOAL_R
     assert plan.cost >= inflated - 0.05 and plan.cost == pytest.approx(plan.path_length_mm)
+
+
+# ---------------------------------------------------------------------------------------------- batched expansion
+
+
+class HistoryCritic:
+    """Predicts more error for an action that turns away from the branch's past actions (it takes history), and a
+    little more above the x axis."""
+
+    with_history = True
+
+    def predict(self, queries):
+        q = np.asarray(queries)
+        u, past = q[:, 2:4], q[:, 5:].reshape(len(q), -1, 2)
+        return 1.0 + np.linalg.norm(u - past.mean(axis=1), axis=1) + 0.1 * (q[:, 1] > 0)
+
+
+class LoadIntegrator:
+    """(x, y, l1, l2): the position as the single integrator's, the loads following the actions at half speed."""
+
+    def rollout(self, start_states, actions):
+        a = np.asarray(actions)
+        steps = np.cumsum(np.concatenate([a, 0.5 * a], axis=2), axis=1)
+        s0 = np.asarray(start_states, float)[:, None, :]
+        return np.concatenate([s0, s0 + steps], axis=1)
+
+
+class UpperHalfFails:
+    """A failure classifier: transitions starting above y = 2 fail."""
+
+    def prob(self, states, actions):
+        return np.where(np.asarray(states)[:, 1] > 2.0, 0.9, 0.1)
+
+
+def load_problem() -> Problem:
+    return Problem(start=np.array([*START, 0.0, 0.0]), goal_center=np.array(GOAL), goal_radius=GOAL_R,
+                   obstacles=[OBSTACLE], workspace=Workspace.box((-30, -20), (30, 20)), clearance_mm=CLEARANCE,
+                   load_range=(np.array([-5.0, -5.0]), np.array([5.0, 5.0])))
+
+
+# (cost, iterations, seed, states with loads, one candidate per model call)
+REFERENCE_CASES = {
+    "path_length": (lambda: make_cost("path_length"), 1500, 0, False, False),
+    "moving_average": (lambda: make_cost("moving_average", HalfPlaneCritic(1.0)), 800, 1, False, False),
+    "history": (lambda: make_cost("duration_weighted", HistoryCritic(), n_history=3), 800, 2, False, False),
+    "risk_aware": (lambda: make_cost({"name": "risk_aware_length", "kappa": 2.0}, ConstantCritic(1.0)), 1000, 3,
+                   False, False),
+    "loads": (lambda: make_cost("accumulated", LengthCritic()), 1000, 4, True, False),
+    "one_at_a_time": (lambda: make_cost("path_length"), 600, 5, False, True),
+}
+# What the planner gave before batched expansion existed (computed with the unbatched planner's code, one node
+# per iteration): sha256 of the plan's actions (first 16 hex digits), its segment durations, cost, tree size and
+# solutions.
+REFERENCE_PLANS = {
+    "path_length": ("59fb3ba62722d118", [2, 5, 7, 3, 5, 10, 2, 2, 4, 3, 9, 3, 5, 4, 1, 2], 48.498512490011684, 735,
+                    13),
+    "moving_average": ("4e47f748cbc4a5e1", [8, 10, 4, 10, 8, 6, 7, 5, 9, 4, 6], 1.0, 52, 4),
+    "history": ("603f6dd3d76db95f", [6, 8, 5, 3, 8, 8, 10, 10, 8, 1, 6, 5, 2], 1.37428983872725, 196, 14),
+    "risk_aware": ("ffd11dfd1f998dc5", [10, 1, 1, 7, 5, 8, 8, 7, 1, 6, 3, 2, 1], 48.63935444919248, 450, 14),
+    "loads": ("c121ae578c3a80e0", [6, 2, 4, 10, 1, 3, 9, 10, 8, 5, 2], 48.88652903086808, 805, 7),
+    "one_at_a_time": ("72d6a79904659014", [4, 1, 9, 8, 3, 10, 7, 2, 2, 4, 9, 6, 4], 48.41395916621486, 346, 15),
+}
+
+
+def reference_run(name, **cfg):
+    make, iterations, seed, loads, one_at_a_time = REFERENCE_CASES[name]
+    prob, dynamics = (load_problem(), LoadIntegrator()) if loads else (problem(), SingleIntegrator())
+    config = TreePlannerConfig(iterations=iterations, batch=not one_at_a_time, **cfg)
+    return Planner(prob, dynamics, make(), config).solve(seed)
+
+
+@pytest.mark.parametrize("name", list(REFERENCE_CASES))
+def test_one_node_per_iteration_gives_exactly_the_plans_of_the_unbatched_planner(name):
+    """nodes_per_iteration = 1 (the default) draws and plans as the planner did before batching: committed
+    results depend on it. The references cover every path a draw or a cost takes (critic history, obstacle
+    inflation, sampled loads, one model call per candidate)."""
+    for plan in (reference_run(name), reference_run(name, nodes_per_iteration=1)):
+        digest = hashlib.sha256(np.ascontiguousarray(plan.actions).tobytes()).hexdigest()[:16]
+        actions, durations, cost, nodes, solutions = REFERENCE_PLANS[name]
+        assert (digest, plan.segment_durations.tolist()) == (actions, durations)
+        assert plan.cost == pytest.approx(cost, rel=1e-12, abs=0)
+        assert (plan.stats.nodes, plan.stats.solutions) == (nodes, solutions)
+        assert plan.stats.rounds == plan.stats.iterations == REFERENCE_CASES[name][1]
+
+
+def test_batched_expansion_approaches_the_known_optimum_as_one_node_does():
+    """B = 8 nodes per round, at the same budget of node expansions: as good as one node per iteration (within a
+    few percent), never below the optimum, and anytime (a larger budget keeps the smaller one's bound)."""
+    budgets = (1600, 4000)  # whole rounds of 8: the larger budget's first rounds are the smaller one's
+    one, batched = ([[solve(make_cost("path_length"), n, seed=s, nodes_per_iteration=b).cost for n in budgets]
+                     for s in range(3)] for b in (1, 8))
+    one, batched = np.array(one), np.array(batched)
+    assert np.isfinite(batched).all() and batched.min() >= OPTIMUM - 0.05, (batched, OPTIMUM)
+    np.testing.assert_array_less(batched.mean(axis=0), 1.03 * one.mean(axis=0))
+    assert batched.mean(axis=0)[1] < 1.08 * OPTIMUM
+    assert (np.diff(batched, axis=1) <= 1e-9).all(), batched
+
+
+def test_batched_expansion_counts_node_expansions_and_batches_its_calls():
+    plan = solve(make_cost("accumulated", LengthCritic()), 1000, seed=3, nodes_per_iteration=8)
+    one = solve(make_cost("accumulated", LengthCritic()), 1000, seed=3)
+    s = plan.stats
+    assert plan.solved and s.iterations == 1000 and s.rounds == 125 and 500 < s.nodes <= 1001
+    # One critic call per round for all its new edges, one model call per step of all its candidates.
+    assert s.critic_calls <= s.rounds < s.critic_queries
+    assert s.model_calls <= s.rounds * 10 and s.model_calls < one.stats.model_calls / 3
+    assert s.iteration_to_first <= s.best_cost_trace[-1][0] <= s.iterations
+    partial = solve(make_cost("path_length"), 1003, seed=3, nodes_per_iteration=8).stats
+    assert (partial.iterations, partial.rounds) == (1003, 126)  # a last, partial round of 3
+
+
+def test_batched_plans_reach_the_goal_clear_of_obstacles_and_failures():
+    prob, clf = problem(), UpperHalfFails()
+    planner = Planner(prob, SingleIntegrator(), make_cost("path_length"),
+                      TreePlannerConfig(iterations=2000, nodes_per_iteration=8), classifier=clf)
+    plan = planner.solve(4)
+    assert plan.solved
+    xy = plan.states[:, :2]
+    assert (obstacle_clearance(prob.obstacles, xy) >= CLEARANCE).all()
+    assert prob.in_goal(xy[-1]) and not prob.in_goal(xy[:-1]).any()
+    assert (clf.prob(plan.states[:-1], plan.actions) < prob.failure_threshold).all()  # so it goes below the disc
+    assert 0 < plan.stats.classifier_calls <= plan.stats.rounds
+    replay = SingleIntegrator().rollout(xy[:1], plan.actions[None])[0]
+    np.testing.assert_allclose(replay, plan.states, atol=1e-9)
+    assert plan.path_length_mm == pytest.approx(np.linalg.norm(np.diff(xy, axis=0), axis=1).sum())
+    assert plan.cost == pytest.approx(plan.path_length_mm)
+
+
+@pytest.mark.parametrize("bad_sign", [1.0, -1.0])
+def test_batched_critic_cost_routes_through_the_low_error_half(bad_sign):
+    plan = solve(make_cost("moving_average", HalfPlaneCritic(bad_sign)), 2000, seed=1, nodes_per_iteration=8)
+    assert plan.solved
+    assert (bad_sign * plan.states[:, 1] <= 1e-9).mean() > 0.97
+    assert plan.cost == pytest.approx(1.0, abs=0.3)
+
+
+def test_batched_expansion_queries_the_critic_with_each_nodes_own_history():
+    """Every edge's cost is the critic's answer at its start with the n_h actions the branch took before it: the
+    histories of all the round's selected nodes are gathered, each for its own edge."""
+    n_h, critic = 3, HistoryCritic()
+    plan = solve(make_cost("duration_weighted", critic, n_history=n_h), 1200, seed=2, nodes_per_iteration=8)
+    assert plan.solved and len(plan.segment_durations) > 3
+    starts = np.r_[0, np.cumsum(plan.segment_durations)[:-1]]
+    padded = np.concatenate([np.zeros((n_h, 2)), plan.actions])  # the root's history is zeros
+    histories = np.stack([padded[t:t + n_h] for t in starts])
+    queries = np.concatenate([plan.states[starts], plan.segment_actions, plan.segment_durations[:, None],
+                              histories.reshape(len(starts), -1)], axis=1)
+    np.testing.assert_allclose(plan.segment_costs, critic.predict(queries), rtol=1e-12)
+    assert plan.cost == pytest.approx(np.average(plan.segment_costs, weights=plan.segment_durations))
+
+
+def test_batched_risk_aware_cost_keeps_the_critics_margin():
+    cost = make_cost({"name": "risk_aware_length", "kappa": 2.0}, ConstantCritic(1.0))
+    plan = solve(cost, 3000, seed=3, nodes_per_iteration=8)
+    assert plan.solved and 0 < plan.stats.critic_calls <= plan.stats.rounds  # one inflation call per round
+    margin = CLEARANCE + 2.0
+    assert obstacle_clearance([OBSTACLE], plan.states[:, :2]).min() >= margin - 1e-9
+    inflated = shortest_around_disc(START, GOAL, OBSTACLE.center, OBSTACLE.radius + margin) - GOAL_R
+    assert plan.cost >= inflated - 0.05 and plan.cost == pytest.approx(plan.path_length_mm)
+
+
+@pytest.mark.parametrize("b", [8, 32])
+def test_batched_expansion_is_deterministic_under_a_seed(b):
+    planner = Planner(load_problem(), LoadIntegrator(), make_cost("accumulated", LengthCritic()),
+                      TreePlannerConfig(iterations=1200, nodes_per_iteration=b))
+    a, again, other = planner.solve(7), planner.solve(7), planner.solve(8)
+    assert a.solved
+    np.testing.assert_array_equal(a.actions, again.actions)
+    np.testing.assert_array_equal(a.states, again.states)
+    assert a.cost == again.cost and a.stats.nodes == again.stats.nodes
+    assert not np.array_equal(a.states, other.states)
+
+
+def test_the_screened_clearance_answers_as_the_exact_one():
+    """The planner's validity test skips the exact distance where a bounding circle proves the clearance; it
+    must answer exactly as the problem's own test, at any threshold (the risk-aware cost's are per point)."""
+    shoe = horseshoe((5.0, 2.0), 3.0, 5.0, opening_deg=100.0, direction_deg=100.0)
+    obstacles = [shoe, Circle((-10.0, -5.0), 4.0)]
+    prob = Problem(start=np.array([-25.0, 15.0]), goal_center=np.array([5.0, 2.0]), goal_radius=1.0,
+                   obstacles=obstacles, workspace=Workspace.box((-30, -20), (30, 20)), clearance_mm=1.5)
+    rng = np.random.default_rng(0)
+    xy = np.concatenate([rng.uniform((-32, -22), (32, 22), size=(20000, 2)),
+                         shoe.vertices + rng.normal(0, 1.5, size=shoe.vertices.shape)])
+    planner = Planner(prob, SingleIntegrator(), make_cost("path_length"), TreePlannerConfig())
+    np.testing.assert_array_equal(planner._valid_positions(xy), prob.valid_positions(xy))
+    screen = ClearanceScreen(obstacles)
+    for threshold in (0.0, 1.5, rng.uniform(0, 8, size=len(xy))):
+        np.testing.assert_array_equal(screen.at_least(xy, threshold), obstacle_clearance(obstacles, xy) >= threshold)
+    assert ClearanceScreen([]).at_least(xy[:3], 1.0).all()
+
+
+def test_nodes_per_iteration_is_validated_and_left_out_of_the_settings_at_one():
+    with pytest.raises(ValidationError):
+        TreePlannerConfig(nodes_per_iteration=0)
+    # At 1 (the planner as before batching) it is not written out, so every existing scenario keeps its hash.
+    assert "nodes_per_iteration" not in TreePlannerConfig().model_dump()
+    dumped = TreePlannerConfig(nodes_per_iteration=8).model_dump()
+    assert dumped["nodes_per_iteration"] == 8 and TreePlannerConfig.model_validate(dumped).nodes_per_iteration == 8

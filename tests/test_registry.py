@@ -12,16 +12,13 @@ import pytest
 
 from bench_critic.cli import main
 from bench_critic.critics.registry import CRITICS
-from bench_critic.executors import LocalExecutor
-from bench_critic.experiments import get_kind
 from bench_critic.planning.costs import path_length_mm
 from bench_critic.planning.interfaces import COSTS, PLANNERS, Branch, make_cost
 from bench_critic.registry import PLUGINS_ENV, Registry, RegistryError, load_plugins, unload_plugin
 from bench_critic.scenario import ScenarioError, load_scenario
-from bench_critic.tracking.rundir import RunDir
 from bench_critic.tracking.tables import read_table
 
-from conftest import SCENARIOS
+from conftest import SCENARIOS, run_in_pool
 from test_cli_collect import bench_critic
 
 TOY = "toy_components"
@@ -100,12 +97,7 @@ def test_toy_critic_and_cost_plan_and_roll_out_end_to_end(toy_plugin, quick_cach
     # An open goal 5 mm towards the palm from the grasp (the padded hand's at (0, -100) mm).
     goal = {"center": [0.0, -95.0], "radius": 1.5, "success_radius": 4.0}
     sc = toy_scenario(seeds=1, rollouts=2, goals=[goal], planner={"iterations": 600})
-    run_dir = RunDir.create(sc, "test", tmp_path / "run")
-    pool = LocalExecutor(2)
-    try:
-        get_kind(sc.kind).run(sc, run_dir, quick_cache, pool)
-    finally:
-        pool.close()
+    run_in_pool(sc, tmp_path / "run", quick_cache)
     plans = read_table(tmp_path / "run" / "plans").set_index("variant")
     assert list(plans.index) == ["STANDARD", "TOY", "STEPS"]
     assert (plans["status"] == "solved").all(), plans["status"]

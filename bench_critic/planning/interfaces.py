@@ -92,7 +92,8 @@ class PlannerClass(Protocol):
 
 
 COSTS: Registry[CostClass] = Registry("cost", builtins=("bench_critic.planning.costs",))
-PLANNERS: Registry[PlannerClass] = Registry("planner", builtins=("bench_critic.planning.planner",))
+PLANNERS: Registry[PlannerClass] = Registry("planner", builtins=("bench_critic.planning.planner",
+                                                               "bench_critic.planning.ompl_planner"))
 DEFAULT_PLANNER = "tree"
 
 

@@ -20,6 +20,16 @@ Each iteration (paper Sec. IV-D; Littlefield & Bekris 2018):
 4. A node inside the goal disc is a solution; the best one is kept (anytime) until the iteration budget
    (or the optional wall-clock limit) is spent.
 
+*Batched expansion* (``nodes_per_iteration`` = B > 1) runs these steps for B nodes per round: B independent
+samples select B nodes (each of B slots keeps its own greedy continuation), the candidates of every selected
+node that needs new ones are drawn together and propagated in ONE model rollout, checked with ONE classifier
+call (and ONE critic call for a cost's obstacle inflation), the B chosen edges are costed in ONE critic call,
+and the edges are then added slot by slot with the one-node rule (so branch and bound sees each new best at
+once). Selection reads the tree as it was at the round's start. The per-call overheads of the model, the
+classifier and the critic are shared by B nodes: that is where the time of small calls went. The iteration
+budget counts node expansions (B per round), so budgets stay comparable across B; B = 1 is the one-node
+planner, draw for draw.
+
 Same problem, dynamics, cost, settings and seed -> the same plan (without a wall-clock limit).
 """
 
@@ -30,20 +40,20 @@ from dataclasses import dataclass, field
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import Field, model_validator
-from scipy.spatial import cKDTree
+from pydantic import Field, model_serializer, model_validator
 
 from bench_critic.config_base import PositiveFloat, PositiveInt
 from bench_critic.planning.costs import path_length_mm
-from bench_critic.planning.geometry import obstacle_clearance
 from bench_critic.planning.interfaces import PLANNERS, Branch, Cost, PlannerConfig
 from bench_critic.planning.problem import Problem
+from bench_critic.planning.tree_batch import Candidates, ClearanceScreen, NearIndex, Tree, rank_candidates
 
 
 class TreePlannerConfig(PlannerConfig):
     """The tree planner's settings."""
 
     name: Literal["tree"] = "tree"
+    # The budget in node expansions (with nodes_per_iteration = B: iterations / B rounds of B).
     iterations: PositiveInt = 4000
     # Wall-clock limit; None plans to the iteration budget only (then same seed -> same plan).
     time_limit_s: PositiveFloat | None = None
@@ -59,6 +69,10 @@ class TreePlannerConfig(PlannerConfig):
     batch: bool = True
     # Keep extending a new node while it gets closer to the goal (DIRT's greedy continuation).
     greedy: bool = True
+    # Batched expansion: nodes selected and expanded per round, their candidates propagated in one model
+    # rollout, checked in one classifier call and their edges costed in one critic call. The budget still
+    # counts node expansions. 1: one node per iteration, exactly the unbatched planner's draws and plans.
+    nodes_per_iteration: PositiveInt = 1
 
     @model_validator(mode="after")
     def _ordered(self) -> TreePlannerConfig:
@@ -66,15 +80,26 @@ class TreePlannerConfig(PlannerConfig):
             raise ValueError(f"duration must be (low, high) with low <= high, got {self.duration}")
         return self
 
+    @model_serializer(mode="wrap")
+    def _unbatched_as_before(self, handler):
+        # One node per iteration is the planner as it was before batching: left out, it keeps every existing
+        # scenario's hash (and so its runs and results) as it was.
+        out = handler(self)
+        if isinstance(out, dict) and self.nodes_per_iteration == 1:
+            out.pop("nodes_per_iteration", None)
+        return out
+
 
 @dataclass
 class PlanStats:
-    iterations: int = 0
+    iterations: int = 0  # node expansions
+    rounds: int = 0  # rounds of batched expansion (= iterations with nodes_per_iteration = 1)
     nodes: int = 0
-    model_calls: int = 0
+    model_calls: int = 0  # batched network steps
     model_transitions: int = 0
     classifier_calls: int = 0
-    critic_calls: int = 0
+    critic_calls: int = 0  # batched critic calls (edge costs and obstacle inflation)
+    critic_queries: int = 0  # the (x, u, n) queries they asked
     candidates: int = 0
     invalid_candidates: int = 0
     pruned: int = 0
@@ -114,69 +139,13 @@ class Plan:
         return np.repeat(self.segment_costs, self.segment_durations)
 
 
-class _Tree:
-    """Growable node arrays (capacity = iterations + 1: an iteration adds at most one node)."""
-
-    def __init__(self, capacity: int, dim: int, n_history: int):
-        self.n = 0
-        self.state = np.zeros((capacity, dim))
-        self.parent = np.full(capacity, -1, dtype=np.int64)
-        self.action = np.zeros((capacity, 2))
-        self.duration = np.zeros(capacity, dtype=np.int64)
-        self.edge_cost = np.zeros(capacity)
-        self.cost = np.zeros(capacity)
-        self.length = np.zeros(capacity)
-        self.depth = np.zeros(capacity, dtype=np.int64)
-        self.steps = np.zeros(capacity, dtype=np.int64)
-        self.f = np.zeros(capacity)
-        self.goal_gap = np.zeros(capacity)  # distance from the goal disc (mm, 0 inside)
-        self.active = np.zeros(capacity, dtype=bool)
-        self.history = np.zeros((capacity, n_history, 2)) if n_history else None
-        self.edge_states: list[np.ndarray] = []
-
-    def add(self, **values) -> int:
-        i = self.n
-        for k, v in values.items():
-            if k == "edge_states":
-                self.edge_states.append(v)
-            else:
-                getattr(self, k)[i] = v
-        self.active[i] = True
-        self.n += 1
-        return i
-
-
-class _NearIndex:
-    """Nearest-node queries: a kd-tree over the nodes, rebuilt as the tree grows, plus a brute-force tail."""
-
-    def __init__(self, points: np.ndarray):
-        self.points = points
-        self.tree: cKDTree | None = None
-        self.built = 0
-
-    def _refresh(self, n: int) -> None:
-        if n - self.built > max(128, self.built // 4):
-            self.tree = cKDTree(self.points[:n])
-            self.built = n
-
-    def within(self, p: np.ndarray, radius: float, n: int) -> np.ndarray:
-        self._refresh(n)
-        parts = []
-        if self.tree is not None:
-            parts.append(np.asarray(self.tree.query_ball_point(p, radius), dtype=np.int64))
-        tail = np.arange(self.built, n)
-        if len(tail):
-            d = np.linalg.norm(self.points[tail] - p, axis=1)
-            parts.append(tail[d <= radius])
-        return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
-
-
 @dataclass
-class _Candidates:
-    order: list[int]
-    states: np.ndarray  # (K, d_max + 1, D)
-    actions: np.ndarray  # (K, 2)
-    durations: np.ndarray  # (K,)
+class _Search:
+    """The anytime search's running state: the best solution and the slots' greedy continuations."""
+
+    greedy: list[int | None]
+    best: float = np.inf
+    best_node: int = -1
 
 
 @PLANNERS.register("tree", config=TreePlannerConfig,
@@ -200,159 +169,203 @@ class Planner:
         w[2:] = config.load_weight_mm_per_n
         self._metric_weight = w
         self._queries_critic = int(cost.queries_per_edge)
+        self._screen = ClearanceScreen(problem.obstacles)
 
     # ------------------------------------------------------------------ helpers
     def _goal_gap(self, xy) -> np.ndarray:
         return np.maximum(self.problem.goal_distance(xy) - self.problem.goal_radius, 0.0)
 
-    def _propagate(self, state: np.ndarray, actions: np.ndarray, steps: int, stats: PlanStats) -> np.ndarray:
-        """Every action held for ``steps`` steps from ``state``, in one batched rollout: (K, steps + 1, D)."""
+    def _valid_positions(self, xy: np.ndarray) -> np.ndarray:
+        """``problem.valid_positions(xy)`` for (N, 2) positions: in the workspace and keeping the clearance from
+        every obstacle (screened; tests/test_planner.py checks it answers as the problem does)."""
+        ok = self.problem.workspace.contains(xy)
+        ok[ok] = self._screen.at_least(xy[ok], self.problem.clearance_mm)
+        return ok
+
+    def _propagate(self, starts: np.ndarray, actions: np.ndarray, steps: int, stats: PlanStats) -> np.ndarray:
+        """Each action held for ``steps`` steps from its start state, in one batched rollout: (K, steps + 1, D)."""
         held = np.repeat(actions[:, None, :], steps, axis=1)
-        starts = np.repeat(state[None], len(actions), axis=0)
         stats.model_calls += steps
         stats.model_transitions += len(actions) * steps
         return self.dynamics.rollout(starts, held)
 
-    def _candidates(self, tree: _Tree, node: int, rng: np.random.Generator, stats: PlanStats) -> _Candidates:
+    def _candidates(self, tree: Tree, nodes: list[int], rng: np.random.Generator,
+                    stats: PlanStats) -> dict[int, Candidates]:
+        """New candidates for each of ``nodes``: all drawn, propagated and checked together."""
         cfg = self.config
-        k = cfg.candidates
-        actions = rng.uniform(-1.0, 1.0, size=(k, 2))
-        durations = rng.integers(cfg.duration[0], cfg.duration[1] + 1, size=k)
+        k, n = cfg.candidates, cfg.candidates * len(nodes)
+        actions = rng.uniform(-1.0, 1.0, size=(n, 2))
+        durations = rng.integers(cfg.duration[0], cfg.duration[1] + 1, size=n)
+        owner = np.repeat(np.asarray(nodes, dtype=np.int64), k)  # each candidate's node
+        starts = tree.state[owner]
         if cfg.batch:
-            traj = self._propagate(tree.state[node], actions, int(durations.max()), stats)
+            traj = self._propagate(starts, actions, int(durations.max()), stats)
         else:  # one candidate at a time, each for its own duration, padded to the longest
-            traj = np.zeros((k, int(durations.max()) + 1, self.dim))
-            for i in range(k):
-                one = self._propagate(tree.state[node], actions[i:i + 1], int(durations[i]), stats)[0]
+            traj = np.zeros((n, int(durations.max()) + 1, self.dim))
+            for i in range(n):
+                one = self._propagate(starts[i:i + 1], actions[i:i + 1], int(durations[i]), stats)[0]
                 traj[i, :len(one)] = one
                 traj[i, len(one):] = one[-1]
-        stats.candidates += k
+        stats.candidates += n
         steps = np.arange(1, traj.shape[1])
         within = steps[None, :] <= durations[:, None]  # (K, d_max): the steps each candidate takes
-        ok = self.problem.valid_positions(traj[:, 1:, :2]) | ~within
+        ok = ~within  # only the steps a candidate takes are checked
+        ok[within] = self._valid_positions(traj[:, 1:, :2][within])
         if self.classifier is not None:
             d = traj.shape[1] - 1
-            prob = self.classifier.prob(traj[:, :-1].reshape(k * d, -1), np.repeat(actions, d, axis=0))
+            prob = self.classifier.prob(traj[:, :-1].reshape(n * d, -1), np.repeat(actions, d, axis=0))
             stats.classifier_calls += 1
-            ok &= (prob.reshape(k, d) < self.problem.failure_threshold) | ~within
+            ok &= (prob.reshape(n, d) < self.problem.failure_threshold) | ~within
         valid = ok.all(axis=1)
         # Cut a candidate at its first step inside the goal disc.
         inside = self.problem.in_goal(traj[:, 1:, :2]) & within
         first = np.where(inside.any(axis=1), inside.argmax(axis=1) + 1, durations)
         durations = np.minimum(durations, first)
         if self.problem.obstacles and valid.any():  # a risk-aware cost widens the obstacles by its critic's error
-            hist = np.repeat(tree.history[node][None], k, axis=0) if tree.history is not None else None
-            margin = self.cost.inflation(np.repeat(tree.state[node][None], k, axis=0), actions, durations, hist)
+            ask = np.repeat(valid.reshape(-1, k).any(axis=1), k)  # the candidates of nodes with a valid one
+            hist = tree.history[owner[ask]] if tree.history is not None else None
+            margin = self.cost.inflation(starts[ask], actions[ask], durations[ask], hist)
             if margin is not None:
                 stats.critic_calls += 1
-                clear = obstacle_clearance(self.problem.obstacles, traj[:, 1:, :2])
-                within = steps[None, :] <= durations[:, None]
-                valid &= ((clear >= self.problem.clearance_mm + np.asarray(margin)[:, None]) | ~within).all(axis=1)
+                stats.critic_queries += int(ask.sum())
+                within = steps[None, :] <= durations[ask, None]
+                need = np.broadcast_to(self.problem.clearance_mm + np.asarray(margin)[:, None], within.shape)
+                clear = ~within
+                clear[within] = self._screen.at_least(traj[ask, 1:, :2][within], need[within])
+                valid[ask] &= clear.all(axis=1)
         stats.invalid_candidates += int((~valid).sum())
-        end_gap = self._goal_gap(traj[np.arange(k), durations, :2])
-        order = [int(i) for i in np.flatnonzero(valid)[np.argsort(end_gap[valid], kind="stable")]]
-        return _Candidates(order[::-1], traj, actions, durations)  # pop() from the end takes the best
+        end_gap = self._goal_gap(traj[np.arange(n), durations, :2])
+        return rank_candidates(nodes, k, valid, end_gap, traj, actions, durations)
 
-    def _select(self, tree: _Tree, index: _NearIndex, rng: np.random.Generator) -> int | None:
+    def _samples(self, rng: np.random.Generator, m: int) -> np.ndarray:
+        """``m`` sampled states (m, D): each in the goal disc with probability ``goal_bias``, else the workspace."""
+        p = self.problem
+        goal = rng.random(m) < self.config.goal_bias
+        ng = int(goal.sum())
+        out = np.empty((m, self.dim))
+        if ng:
+            r = p.goal_radius * np.sqrt(rng.random(ng))
+            a = rng.uniform(0.0, 2 * np.pi, ng)
+            out[goal, :2] = p.goal_center + r[:, None] * np.stack([np.cos(a), np.sin(a)], axis=1)
+        if ng < m:
+            out[~goal, :2] = p.workspace.sample(rng, m - ng)
+        if self.dim > 2:
+            lo, hi = p.load_range
+            out[:, 2:] = rng.uniform(lo, hi, size=(m, self.dim - 2))
+        return out
+
+    def _select(self, tree: Tree, index: NearIndex, rng: np.random.Generator,
+                greedy: list[int | None]) -> list[int] | None:
+        """A node per slot: its greedy continuation, else best-near to a new sample; None when all are retired."""
+        free = [j for j, g in enumerate(greedy) if g is None]
+        if not free:
+            return list(greedy)
         active = np.flatnonzero(tree.active[:tree.n])
         if len(active) == 0:
             return None
-        p = self.problem
-        if rng.random() < self.config.goal_bias:
-            r = p.goal_radius * np.sqrt(rng.random())
-            a = rng.uniform(0.0, 2 * np.pi)
-            xy = p.goal_center + r * np.array([np.cos(a), np.sin(a)])
-        else:
-            xy = p.workspace.sample(rng, 1)[0]
-        sample = np.empty(self.dim)
-        sample[:2] = xy
-        if self.dim > 2:
-            lo, hi = p.load_range
-            sample[2:] = rng.uniform(lo, hi)
-        point = sample * self._metric_weight
-        near = index.within(point, self.config.selection_radius, tree.n)
-        near = near[tree.active[near]]
-        if len(near):
-            return int(near[np.lexsort((near, tree.f[near]))[0]])
-        d = np.linalg.norm(index.points[active] - point, axis=1)
-        return int(active[np.argmin(d)])
+        nodes = list(greedy)
+        points = self._samples(rng, len(free)) * self._metric_weight
+        for j, point, near in zip(free, points, index.within(points, self.config.selection_radius, tree.n),
+                                  strict=True):
+            near = near[tree.active[near]]
+            if len(near):
+                nodes[j] = int(near[np.lexsort((near, tree.f[near]))[0]])
+            else:
+                d = np.linalg.norm(index.points[active] - point, axis=1)
+                nodes[j] = int(active[np.argmin(d)])
+        return nodes
 
     # ------------------------------------------------------------------ the loop
     def solve(self, seed: int | np.random.SeedSequence, iterations: int | None = None,
               time_limit_s: float | None = None) -> Plan:
+        """The best plan within ``iterations`` node expansions (``nodes_per_iteration`` per round)."""
         cfg = self.config
         iterations = iterations or cfg.iterations
         time_limit_s = time_limit_s if time_limit_s is not None else cfg.time_limit_s
         rng = np.random.default_rng(seed)
         stats = PlanStats()
-        n_h = self.cost.n_history
-        tree = _Tree(iterations + 1, self.dim, n_h)
-        index = _NearIndex(np.zeros((iterations + 1, self.dim)))
+        tree = Tree(iterations + 1, self.dim, self.cost.n_history)
+        index = NearIndex(np.zeros((iterations + 1, self.dim)))
         p = self.problem
         gap0 = float(self._goal_gap(p.start[:2]))
         root = tree.add(state=p.start, f=float(self.cost.heuristic(gap0)), goal_gap=gap0,
                         edge_states=p.start[None])
         index.points[root] = p.start * self._metric_weight
-        cands: dict[int, _Candidates] = {}
-        best, best_node = np.inf, -1
-        greedy_next: int | None = None
+        cands: dict[int, Candidates] = {}
+        search = _Search([None] * cfg.nodes_per_iteration)
         t0 = time.perf_counter()
-        for it in range(iterations):
+        done = 0
+        while done < iterations:
             if time_limit_s is not None and time.perf_counter() - t0 > time_limit_s:
                 break
-            stats.iterations = it + 1
-            node = greedy_next if greedy_next is not None else self._select(tree, index, rng)
-            greedy_next = None
-            if node is None:
+            b = min(cfg.nodes_per_iteration, iterations - done)
+            stats.iterations, stats.rounds = done + b, stats.rounds + 1
+            nodes = self._select(tree, index, rng, search.greedy[:b])
+            search.greedy = [None] * cfg.nodes_per_iteration
+            if nodes is None:
                 break  # every node retired: the search space is exhausted under the bound
-            c = cands.get(node)
-            if c is None or not c.order:
-                c = cands[node] = self._candidates(tree, node, rng, stats)
-            if not c.order:
-                continue
-            k = c.order.pop()
-            dur = int(c.durations[k])
-            edge_states = c.states[k, :dur + 1]
-            hist = tree.history[node][None] if n_h else None
-            edge = float(self.cost.edge(tree.state[node][None], c.actions[k][None], np.array([dur]), hist,
-                                        [edge_states])[0])
-            stats.critic_calls += self._queries_critic
-            edge_length = path_length_mm(edge_states)
-            cost = float(self.cost.accumulate(tree.cost[node], edge,
-                                              Branch(tree.depth[node], tree.steps[node], tree.length[node]),
-                                              Branch(1, dur, edge_length)))
-            end = edge_states[-1]
-            gap = float(self._goal_gap(end[:2]))
-            f = cost + float(self.cost.heuristic(gap))
-            if f >= best:
+            need = list(dict.fromkeys(n for n in nodes if n not in cands or not cands[n].order))
+            if need:
+                cands.update(self._candidates(tree, need, rng, stats))
+            picks = [(slot, node, cands[node].order.pop()) for slot, node in enumerate(nodes) if cands[node].order]
+            if picks:
+                self._extend(tree, index, cands, picks, done, search, stats, t0)
+            done += b
+        stats.nodes = tree.n
+        stats.plan_time_s = time.perf_counter() - t0
+        return self._extract(tree, search.best_node, stats)
+
+    def _extend(self, tree: Tree, index: NearIndex, cands: dict[int, Candidates], picks: list[tuple[int, int, int]],
+                done: int, search: _Search, stats: PlanStats, t0: float) -> None:
+        """Cost the picked (slot, node, candidate) edges in one call and add them slot by slot."""
+        n_h = self.cost.n_history
+        parents = np.array([node for _, node, _ in picks], dtype=np.int64)
+        actions = np.stack([cands[node].actions[k] for _, node, k in picks])
+        durations = np.array([int(cands[node].durations[k]) for _, node, k in picks])
+        edge_states = [cands[node].states[k, :dur + 1] for (_, node, k), dur in zip(picks, durations, strict=True)]
+        edges = np.asarray(self.cost.edge(tree.state[parents], actions, durations,
+                                          tree.history[parents] if n_h else None, edge_states), dtype=float)
+        stats.critic_calls += self._queries_critic
+        stats.critic_queries += self._queries_critic * len(picks)
+        lengths = np.array([path_length_mm(states) for states in edge_states])
+        costs = np.asarray(self.cost.accumulate(tree.cost[parents], edges,
+                                                Branch(tree.depth[parents], tree.steps[parents], tree.length[parents]),
+                                                Branch(np.ones(len(picks), dtype=np.int64), durations, lengths)),
+                           dtype=float)
+        ends = np.stack([states[-1] for states in edge_states])
+        gaps = self._goal_gap(ends[:, :2])
+        fs = costs + np.asarray(self.cost.heuristic(gaps), dtype=float)
+        for j, (slot, node, _) in enumerate(picks):  # in slot order: each sees the best solution of those before
+            dur, states, end, edge, edge_length = int(durations[j]), edge_states[j], ends[j], edges[j], lengths[j]
+            cost, gap, f = float(costs[j]), float(gaps[j]), float(fs[j])
+            if f >= search.best:
                 stats.pruned += 1
                 continue
-            values = dict(state=end, parent=node, action=c.actions[k], duration=dur, edge_cost=edge, cost=cost,
+            values = dict(state=end, parent=node, action=actions[j], duration=dur, edge_cost=edge, cost=cost,
                           length=tree.length[node] + edge_length, depth=tree.depth[node] + 1,
-                          steps=tree.steps[node] + dur, f=f, goal_gap=gap, edge_states=edge_states)
+                          steps=tree.steps[node] + dur, f=f, goal_gap=gap, edge_states=states)
             if n_h:
-                values["history"] = np.concatenate([tree.history[node], np.repeat(c.actions[k][None], dur, 0)])[-n_h:]
+                values["history"] = np.concatenate([tree.history[node], np.repeat(actions[j][None], dur, 0)])[-n_h:]
             child = tree.add(**values)
             index.points[child] = end * self._metric_weight
             if gap <= 0.0:  # inside the goal disc: a solution, never extended
                 tree.active[child] = False
                 stats.solutions += 1
-                if cost < best:
-                    best, best_node = cost, child
+                if cost < search.best:
+                    search.best, search.best_node = cost, child
                     elapsed = time.perf_counter() - t0
                     if stats.iteration_to_first < 0:
-                        stats.iteration_to_first, stats.time_to_first_s = it + 1, elapsed
-                    stats.best_cost_trace.append((it + 1, elapsed, best, float(tree.length[child])))
+                        stats.iteration_to_first, stats.time_to_first_s = done + slot + 1, elapsed
+                    stats.best_cost_trace.append((done + slot + 1, elapsed, cost, float(tree.length[child])))
                     if self.cost.monotone:
                         n = tree.n
-                        tree.active[:n] &= tree.f[:n] < best
-            elif cfg.greedy and gap < tree.goal_gap[node]:
-                greedy_next = child
-        stats.nodes = tree.n
-        stats.plan_time_s = time.perf_counter() - t0
-        return self._extract(tree, best_node, stats)
+                        tree.active[:n] &= tree.f[:n] < search.best
+            elif self.config.greedy and gap < tree.goal_gap[node]:
+                search.greedy[slot] = child
+        # A continuation retired by a later slot's solution in the same round is not extended.
+        search.greedy = [g if g is not None and tree.active[g] else None for g in search.greedy]
 
-    def _extract(self, tree: _Tree, node: int, stats: PlanStats) -> Plan:
+    def _extract(self, tree: Tree, node: int, stats: PlanStats) -> Plan:
         if node < 0:
             empty = np.zeros((0, 2))
             return Plan("no_solution", self.problem.start[None].copy(), empty, empty, np.zeros(0, dtype=np.int64),

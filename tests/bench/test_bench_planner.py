@@ -1,8 +1,14 @@
 """Speed of the planner (``tox -e bench``) on the horseshoe problem of the quick profile.
 
-Per cost (STANDARD, H-CRITIC) and propagation mode (all candidates of a node in one batched model call,
-or one call per candidate): nodes added per second and the time to the first solution, over a fixed
-iteration budget from the same seed, one torch thread. The figures go to the README and the issue note.
+Per cost (STANDARD, H-CRITIC) and mode: one node per iteration with all candidates of a node in one batched
+model call ("batched", the default) or one call per candidate ("one-at-a-time"), and batched expansion of
+B = 8 and 32 nodes per round ("B8", "B32": one model rollout, one classifier call and one critic call for
+all the round's candidates and edges). Each row: nodes added per second and the time to the first solution,
+over the same budget of node expansions from the same seeds, one torch thread, and its ratios to the
+one-node row of its cost. The figures go to the README and the issue note.
+
+The budget is 3,000 expansions: a round of batched expansion adds at most one level to the tree, and the
+horseshoe's plans are some 40 edges long, so B = 32 needs about 1,500 expansions before it can reach the goal.
 """
 
 import time
@@ -13,8 +19,10 @@ import pytest
 from bench_critic.experiments.planning import built_critic, planning_setup
 from bench_critic.planning.interfaces import make_cost, make_planner
 
-ITERATIONS = 1500
+ITERATIONS = 3000
 SEEDS = 3
+# mode -> (propagate a node's candidates in one model call, nodes expanded per round)
+MODES = {"batched": (True, 1), "one-at-a-time": (False, 1), "B8": (True, 8), "B32": (True, 32)}
 
 pytestmark = [pytest.mark.benchmark, pytest.mark.usefixtures("one_torch_thread")]
 _RESULTS: dict = {}
@@ -25,14 +33,16 @@ def setup(quick_scenario, quick_cache, quick_data):
     return planning_setup(quick_scenario, quick_cache)
 
 
-@pytest.mark.parametrize("batch", [True, False], ids=["batched", "one-at-a-time"])
+@pytest.mark.parametrize("mode", list(MODES))
 @pytest.mark.parametrize("variant", ["STANDARD", "H-CRITIC"])
-def test_planner_nodes_per_second(benchmark, setup, quick_scenario, quick_cache, variant, batch):
+def test_planner_nodes_per_second(benchmark, setup, quick_scenario, quick_cache, variant, mode):
     sc = quick_scenario
     spec = next(v for v in sc.planning.variants if v.name == variant)
     critic = None if spec.critic is None else built_critic(setup, sc, quick_cache, spec.critic)
     cost = make_cost(spec.cost, critic, sc.critics.n_history)
-    config = sc.planning.planner.model_copy(update={"iterations": ITERATIONS, "batch": batch})
+    batch, per_round = MODES[mode]
+    config = sc.planning.planner.model_copy(update={"iterations": ITERATIONS, "batch": batch,
+                                                    "nodes_per_iteration": per_round})
     planner = make_planner(config, setup.problems[0], setup.critics.model, cost, setup.classifier)
     plans = []
 
@@ -45,14 +55,19 @@ def test_planner_nodes_per_second(benchmark, setup, quick_scenario, quick_cache,
     benchmark.pedantic(solve_all, rounds=1, iterations=1)
     wall = time.perf_counter() - t
     nodes = sum(p.stats.nodes for p in plans)
-    first = [p.stats.time_to_first_s for p in plans]
-    _RESULTS[variant, batch] = wall / (SEEDS * ITERATIONS)
-    info = {"nodes_per_s": nodes / wall, "iterations_per_s": SEEDS * ITERATIONS / wall,
-            "time_to_first_s_median": float(np.nanmedian(first)), "solved": sum(p.solved for p in plans),
-            "model_transitions_per_iteration": sum(p.stats.model_transitions for p in plans) / (SEEDS * ITERATIONS)}
-    if (variant, True) in _RESULTS and not batch:
-        info["batched_speedup"] = _RESULTS[variant, False] / _RESULTS[variant, True]
+    first = float(np.nanmedian([p.stats.time_to_first_s for p in plans]))
+    info = {"nodes_per_round": per_round, "nodes_per_s": nodes / wall, "iterations_per_s": SEEDS * ITERATIONS / wall,
+            "time_to_first_s_median": first, "solved": sum(p.solved for p in plans),
+            "cost_median": float(np.nanmedian([p.cost for p in plans])),
+            "model_transitions_per_iteration": sum(p.stats.model_transitions for p in plans) / (SEEDS * ITERATIONS),
+            "model_calls_per_iteration": sum(p.stats.model_calls for p in plans) / (SEEDS * ITERATIONS)}
+    _RESULTS[variant, mode] = info
+    one = _RESULTS.get((variant, "batched"))
+    if mode == "one-at-a-time" and one is not None:
+        info["batched_speedup"] = one["nodes_per_s"] / info["nodes_per_s"]
+    elif per_round > 1 and one is not None:  # batched expansion against one node per iteration
+        info["nodes_per_s_ratio"] = info["nodes_per_s"] / one["nodes_per_s"]
+        info["time_to_first_ratio"] = info["time_to_first_s_median"] / one["time_to_first_s_median"]
     benchmark.extra_info.update(info)
-    mode = "batched" if batch else "one-at-a-time"
     print(f"\n{variant} {mode}: " + ", ".join(f"{k} {v:.3g}" for k, v in info.items()))
     assert all(p.solved for p in plans), [p.stats.summary() for p in plans]
