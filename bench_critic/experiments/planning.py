@@ -281,8 +281,8 @@ def plan_and_record(sc: Scenario, run_dir: RunDir, cache_root: str | Path, execu
                 out[k] += res[k]
     tables = {s.name: s.frame(out[s.name])
               for s in (PLANS, ROLLOUTS, PATHS, *((SCORES, EDGES) if score_with else ()))}
-    for name, table in tables.items():
-        write_table(table, run_dir.path / name)
+    for name, table in tables.items():  # the per-edge table is large: parquet only
+        write_table(table, run_dir.path / name, csv=name != EDGES.name)
     with run_dir.stage("recording"):
         size = record(run_dir.path)
     run_dir.record(recording_bytes=size)  # whether results/ may commit it (10 MB at most)
