@@ -58,3 +58,12 @@ def test_a_result_without_a_manifest_or_recording_gets_a_clear_message(tmp_path,
     shutil.copy(RESULTS[0] / "manifest.json", tmp_path / "manifest.json")
     assert main(["replay", str(tmp_path), "--print-only"]) == 1
     assert "recording" in capsys.readouterr().err
+
+
+def test_the_committed_leaderboard_is_what_compare_makes_of_the_committed_runs(tmp_path, monkeypatch):
+    monkeypatch.chdir(ROOT)  # the table names each run by its path relative to the repository
+    runs = sorted(str(p.relative_to(ROOT)) for p in (ROOT / "results").glob("*/default"))
+    command = "bench-critic compare results/*/default --out results"
+    assert main(["compare", *runs, "--out", str(tmp_path), "--command-line", command]) == 0
+    for name in ("README.md", "comparison.csv"):
+        assert (tmp_path / name).read_text() == (ROOT / "results" / name).read_text(), name
