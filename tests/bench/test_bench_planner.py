@@ -71,3 +71,24 @@ def test_planner_nodes_per_second(benchmark, setup, quick_scenario, quick_cache,
     benchmark.extra_info.update(info)
     print(f"\n{variant} {mode}: " + ", ".join(f"{k} {v:.3g}" for k, v in info.items()))
     assert all(p.solved for p in plans), [p.stats.summary() for p in plans]
+
+
+@pytest.mark.parametrize("name", ["ompl-sst", "ompl-rrt", "tree"])
+def test_propagations_per_second_ompl_vs_tree(benchmark, setup, name):
+    """Model transitions propagated per second by OMPL's planners (our model as their propagator) and by the
+    tree planner, STANDARD, 5 s of search from seed 0 on the same problem, one torch thread."""
+    pytest.importorskip("ompl")
+    problem = setup.problems[0]
+    config = {"name": name, "iterations": 100_000, "time_limit_s": 5.0}
+    stats = []
+
+    def solve():
+        planner = make_planner(config, problem, setup.critics.model, make_cost("path_length"), setup.classifier)
+        stats.append(planner.solve(0).stats)
+
+    benchmark.pedantic(solve, rounds=1, iterations=1)
+    s = stats[-1]
+    rate = s.model_transitions / s.plan_time_s
+    benchmark.extra_info.update(planner=name, propagations_per_s=round(rate), nodes=s.nodes,
+                                iterations=s.iterations, solved=s.solutions > 0)
+    print(f"\n{name}: {rate:.0f} model transitions/s over {s.plan_time_s:.1f} s, {s.nodes} nodes")
