@@ -45,7 +45,10 @@ def _why_no_recording(run_dir: Path) -> str:
         return f"{run_dir}: a {manifest.get('kind')!r} run; only planning runs log a recording"
     size = manifest.get("recording_bytes")
     made = f" (this run's was {size / 2**20:.1f} MB)" if isinstance(size, int) else ""
-    return (f"{run_dir}: no recording.rrd here: committed results carry their recording only up to 10 MB{made}, "
+    from bench_critic.tracking.recording import COMMIT_LIMIT_BYTES
+
+    limit = COMMIT_LIMIT_BYTES // 2**20
+    return (f"{run_dir}: no recording.rrd here: committed results carry their recording only up to {limit} MB{made}, "
             f"and a run directory copied without it has none. Remake it with the run's command "
             f"({manifest.get('command')!r}, at git {str(manifest.get('git', {}).get('commit'))[:12]})")
 

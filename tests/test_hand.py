@@ -222,3 +222,35 @@ def test_a_design_fills_the_fields_a_config_leaves_out():
 def test_a_design_name_without_its_values_is_refused():
     with pytest.raises(ValueError, match="for_model"):
         HandConfig(model="rigid-palm")  # would be the padded hand's geometry under the rigid hand's name
+
+
+def test_recorded_poses_are_the_hands_own_and_change_nothing(hand):
+    """Recording the pose leaves the trajectory bit for bit as it was; the pose's object centre is the state's, its
+    fingertips drawn from the recorded angles and geometry (the recording's capsules) are the hand's own."""
+    from bench_critic.hand.spec import GEOMETRY_NAMES, POSE_NAMES
+    from bench_critic.tracking.recording_layout import finger_capsules
+
+    actions = np.tile((0.6, -0.4), (40, 1))
+    hand.reset(3)
+    plain = hand.rollout(actions)
+    hand.reset(3)
+    posed = hand.rollout(actions, poses=True)
+    assert plain.poses is None
+    assert np.array_equal(plain.states, posed.states) and plain.failure is posed.failure
+    assert posed.poses.shape == (len(posed.states), len(POSE_NAMES))
+    i = {name: k for k, name in enumerate(POSE_NAMES)}
+    assert np.allclose(posed.poses[:, [i["object_x_mm"], i["object_y_mm"]]], posed.states[:, :2], atol=1e-9)
+    geometry = dict(zip(GEOMETRY_NAMES, hand.geometry(), strict=True))
+    assert geometry["pivot_x_mm"] == hand.params.pivot_x_mm and geometry["palm_pad"] == float(hand.params.palm_pad)
+    if not hand.params.palm_pad:
+        assert np.all(posed.poses[:, i["pad_mm"]] == 0.0)
+    q = posed.poses[:, :4]
+    starts, quats, lengths = finger_capsules(q, geometry["pivot_x_mm"], geometry["proximal_length_mm"],
+                                             geometry["distal_length_mm"])
+    # A capsule runs along +z turned by its quaternion (x, y, z, w): its axis is the rotation matrix's third column.
+    x, y, z, w = (quats[..., j] for j in range(4))
+    axis = np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=-1)
+    ends = starts + lengths[..., None] * axis
+    assert np.allclose(ends[:, 0], starts[:, 1]) and np.allclose(ends[:, 2], starts[:, 3])  # links join at the knees
+    assert np.allclose(ends[-1][[1, 3], :2], hand.fingertips_mm(), atol=1e-9)  # the tips, now
+    assert np.allclose(ends[..., 2], 0.0)  # in the finger plane

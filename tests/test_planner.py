@@ -91,6 +91,21 @@ def test_the_anytime_trace_records_each_improvement_and_ends_at_the_plan():
     assert np.allclose(costs, lengths)  # for path length the cost is the length
 
 
+def test_the_plan_carries_the_tree_it_was_found_in():
+    """The tree the recording draws: rooted at the start, parents before children, one node per expansion at
+    most, and the plan's segment ends are a chain of its nodes whose costs end at the plan's cost."""
+    prob = problem()
+    plan = solve(make_cost("path_length"), 800, seed=2)
+    tree = plan.tree
+    assert plan.solved and tree is not None and len(tree.xy) == plan.stats.nodes <= 801
+    assert tree.parent[0] == -1 and np.array_equal(tree.xy[0], prob.start[:2])
+    assert (tree.parent[1:] >= 0).all() and (tree.parent[1:] < np.arange(1, len(tree.parent))).all()
+    ends = np.cumsum(plan.segment_durations)
+    chain = [int(np.flatnonzero(np.all(np.isclose(tree.xy, plan.states[t, :2]), axis=1))[0]) for t in ends]
+    assert [int(tree.parent[c]) for c in chain[1:]] == chain[:-1] and tree.parent[chain[0]] == 0
+    assert tree.cost[chain[-1]] == pytest.approx(plan.cost)
+
+
 def test_plans_stay_clear_of_obstacles_and_reach_the_goal():
     prob = problem()
     plan = solve(make_cost("path_length"), 1500, seed=4)

@@ -93,6 +93,21 @@ def test_the_readme_main_command_makes_a_complete_run(quick_cache, quick_data, t
     assert all(sorted(g) == list(range(cfg.seeds)) for _, g in plans.groupby("variant")["plan_seed"])
     summary = recording_summary(out / "recording.rrd")
     assert summary["rollouts"] == len(rollouts) and summary["plans"] == len(solved)
+    # The recording's detail: the first plan seed of each variant shows its tree and its first rollout the 3-D hand,
+    # posed at every step the rollout ran, from the poses recorded while it ran.
+    poses, tree = read_table(out / "hand_poses"), read_table(out / "tree")
+    detailed = solved[solved["plan_seed"] < cfg.detail_plans]
+    assert set(poses["plan_id"]) == set(detailed["plan_id"]) and set(poses["rollout"]) == {0}
+    ran = rollouts[rollouts["plan_id"].isin(detailed["plan_id"]) & (rollouts["rollout"] == 0)]
+    assert len(poses) == int((ran["steps_executed"] + 1).sum())
+    assert set(tree["plan_id"]) == set(plans[plans["plan_seed"] < cfg.detail_plans]["plan_id"])
+    assert summary["hands"] == len(detailed) and summary["hand_steps"] == len(poses)
+    paths = read_table(out / "paths")
+    planned, rolled = paths[paths["kind"] == "plan"], paths[paths["kind"] == "rollout"]
+    assert planned["u_left"].abs().max() <= 1.0 and planned["load_left_n"].notna().all()
+    assert rolled["load_right_n"].notna().all() and rolled["u_left"].isna().all()
+    # the yardstick's target, measured where each rollout really was: finite where a segment ran in full
+    assert rolled["actual_mm"].notna().any() and (rolled["actual_mm"].dropna() >= 0).all()
     for name in ("report.md", "table1.md", "table1.tex", "plans.png", "success.png", "problem.json",
                  "instrument.json"):
         assert (out / name).is_file(), name

@@ -25,13 +25,18 @@ from bench_critic.tracking.recording_layout import (
     STEP_MAX_POINTS,
     STRIP_MAX_POINTS,
     circle_loop,
-    critic_entity,
+    ends_entity,
+    finger_capsules,
+    hand_entity,
+    lines_entity,
     occupied_cell_centres,
     plan_entity,
-    rollouts_entity,
+    rollout_entity,
+    series_root,
     thinned,
+    tree_entity,
 )
-from bench_critic.tracking.schemas import PATHS, PLANS
+from bench_critic.tracking.schemas import HAND_POSES, PATHS, PLANS, TREE
 
 OUTCOMES = {("H-CRITIC", 3): ["success", "collision", "drop"], ("MC-DROPOUT", 5): ["missed_goal", "success", "limit"]}
 N_STEPS = 12
@@ -107,46 +112,60 @@ def test_entities_read_back(written):
     entities = set(summary["entity_paths"])
     for name in ("workspace", "obstacles", "goal", "success", "start"):
         assert f"/world/g0/{name}" in entities
-    assert "/world/g0/H-CRITIC/3/plan" in entities  # the documented layout, spelled out once
-    assert "/world/g0/MC-DROPOUT/5/rollouts" in entities
-    assert "/critic/g0/H-CRITIC/3" in entities
+    # the documented layout, spelled out once: variant, plan seed and rollout in the path
+    assert "/world/g0/H-CRITIC/seed3/plan" in entities
+    assert "/world/g0/MC-DROPOUT/seed5/rollout2" in entities
+    assert "/world/g0/MC-DROPOUT/seed5/ends" in entities
+    assert "/errors/g0/H-CRITIC/seed3/predicted" in entities
     for variant, seed in OUTCOMES:
         assert plan_entity(0, variant, seed) in entities
-        assert critic_entity(0, variant, seed) in entities
-        assert rollouts_entity(0, variant, seed) in entities
-    assert not any(e.startswith("/world/g0/MC-DROPOUT/6") for e in entities)  # the unsolved plan logs nothing
-    assert not any("/rollouts/" in e or "trail" in e for e in entities)  # no entity per rollout, no trail
+        # without hand poses or trees each variant's lowest solved seed is the plan with detail: its series
+        assert f"{series_root('errors', 0, variant, seed)}/predicted" in entities
+        assert f"{series_root('planner', 0, variant, seed)}" in entities  # its best-cost trace
+        assert ends_entity(0, variant, seed) in entities and lines_entity(0, variant, seed) in entities
+        assert all(rollout_entity(0, variant, seed, k) in entities for k in range(len(OUTCOMES[variant, seed])))
+    assert not any(e.startswith("/world/g0/MC-DROPOUT/seed6") for e in entities)  # the unsolved plan logs nothing
+    assert not any("trail" in e for e in entities)
     assert summary["rollouts"] == sum(len(o) for o in OUTCOMES.values()) == 6
     assert summary["plans"] == 2  # solved plans only
-    # N_STEPS <= STEP_MAX_POINTS: every step logged, one point per plan and one per rollout at each step
-    assert summary["step_points"] == 2 * N_STEPS + 6 * N_STEPS
+    # N_STEPS <= STEP_MAX_POINTS: every step logged; rollout k of a plan ends k steps early
+    assert summary["step_points"] == 2 * N_STEPS + 2 * (3 * N_STEPS - 3)
+    assert summary["ends"] == 6  # one marker per rollout, at its last step
+    assert summary["hands"] == 0  # without hand poses no hand is drawn
     assert summary["blueprints"] == 1
     assert summary["entity_paths"] == sorted(summary["entity_paths"])
 
 
-def test_rollout_points_are_the_rollouts_in_order(written):
-    """Point i of each step is rollout i: where it is at that step (its last position once it has ended), in its
-    outcome's colour; strip i is its whole line, labelled with its outcome."""
-    entity = rollouts_entity(0, "MC-DROPOUT", 5)
+def test_each_rollout_is_its_own_entity_in_its_outcome_colour(written):
+    """A rollout's points are its positions at its own steps, in its outcome's colour; its line is labelled with its
+    outcome (the plan's ``lines``); the plan's end markers sit at each rollout's last step and say how it ended."""
     outcomes = OUTCOMES[("MC-DROPOUT", 5)]
-    [temporal] = [c for c in _chunks(written, "Points2D:positions", static=False) if c.entity_path == entity]
-    batch = temporal.to_record_batch()
-    steps = batch.column(TIMELINE).to_pylist()
-    assert steps == list(range(N_STEPS))
-    t = np.arange(N_STEPS)
-    expected = np.stack([np.stack(_rollout_xy(k, np.minimum(t, N_STEPS - 1 - k), N_STEPS), axis=1)
-                         for k in range(len(outcomes))], axis=1)  # (step, rollout, xy); rollout k ends k early
-    got = np.array(batch.column("Points2D:positions").to_pylist())
-    assert got.shape == expected.shape and np.allclose(got, expected, atol=1e-4)
-    [colors] = [c for c in _chunks(written, "Points2D:colors", static=False) if c.entity_path == entity]
-    rgba = [(o[0] << 24) | (o[1] << 16) | (o[2] << 8) | 255 for o in map(outcome_color, outcomes)]
-    assert all(row == rgba for row in colors.to_record_batch().column("Points2D:colors").to_pylist())
-    [labels] = [c for c in _chunks(written, "LineStrips2D:labels", static=True) if c.entity_path == entity]
+    temporal = {c.entity_path: c for c in _chunks(written, "Points2D:positions", static=False)}
+    colors = {c.entity_path: c for c in _chunks(written, "Points2D:colors", static=False)}
+    for k, outcome in enumerate(outcomes):
+        entity = rollout_entity(0, "MC-DROPOUT", 5, k)
+        batch = temporal[entity].to_record_batch()
+        steps = batch.column(TIMELINE).to_pylist()
+        assert steps == list(range(N_STEPS - k))
+        expected = np.stack(_rollout_xy(k, np.arange(N_STEPS - k), N_STEPS), axis=1)
+        got = np.array([row[0] for row in batch.column("Points2D:positions").to_pylist()])
+        assert np.allclose(got, expected, atol=1e-4)
+        o = outcome_color(outcome)
+        rgba = (o[0] << 24) | (o[1] << 16) | (o[2] << 8) | 255
+        assert all(row == [rgba] for row in colors[entity].to_record_batch().column("Points2D:colors").to_pylist())
+    lines = lines_entity(0, "MC-DROPOUT", 5)
+    [labels] = [c for c in _chunks(written, "LineStrips2D:labels", static=True) if c.entity_path == lines]
     assert labels.to_record_batch().column("LineStrips2D:labels").to_pylist() == [
         [f"MC-DROPOUT/g0/s5 rollout {k}: {o}" for k, o in enumerate(outcomes)]]
-    [strips] = [c for c in _chunks(written, "LineStrips2D:strips", static=True) if c.entity_path == entity]
-    lines = strips.to_record_batch().column("LineStrips2D:strips").to_pylist()[0]
-    assert [len(line) for line in lines] == [N_STEPS - k for k in range(len(outcomes))]
+    [strips] = [c for c in _chunks(written, "LineStrips2D:strips", static=True) if c.entity_path == lines]
+    assert [len(line) for line in strips.to_record_batch().column("LineStrips2D:strips").to_pylist()[0]] == [
+        N_STEPS - k for k in range(len(outcomes))]
+    ends = temporal[ends_entity(0, "MC-DROPOUT", 5)].to_record_batch()
+    assert ends.column(TIMELINE).to_pylist() == [N_STEPS - 3, N_STEPS - 2, N_STEPS - 1]  # rollout 2 ends first
+    [labels] = [c for c in _chunks(written, "Points2D:labels", static=False)
+                if c.entity_path == ends_entity(0, "MC-DROPOUT", 5)]
+    assert labels.to_record_batch().column("Points2D:labels").to_pylist() == [
+        [f"rollout {k}: {outcomes[k]}"] for k in (2, 1, 0)]
 
 
 def _ranges_by_view(path) -> dict[str, tuple[str, list]]:
@@ -171,27 +190,70 @@ def _ranges_by_view(path) -> dict[str, tuple[str, list]]:
     return {view: (cls, ranges.get(view, [])) for view, cls in classes.items()}
 
 
+def _views(path) -> dict[str, dict]:
+    """Each view of the file's blueprint by its blueprint entity: class, name, origin and contents query."""
+    store = RrdReader(path).blueprints()[0]
+    views: dict[str, dict] = {}
+
+    def column(component: str) -> dict[str, object]:
+        return {c.entity_path: c.to_record_batch().column(component)[0].as_py()
+                for c in _chunks(path, component, static=False, store=store)}
+
+    classes = column("ViewBlueprint:class_identifier")
+    names = column("ViewBlueprint:display_name")
+    origins = column("ViewBlueprint:space_origin")
+    queries = {e.removesuffix("/ViewContents"): q for e, q in column("ViewContents:query").items()}
+    for view, cls in classes.items():
+        views[view] = {"class": cls[0], "name": (names.get(view) or [None])[0],
+                       "origin": (origins.get(view) or [None])[0], "contents": queries.get(view, [])}
+    return views
+
+
+def test_blueprint_has_a_panel_per_variant_the_hand_and_the_series(written):
+    views = list(_views(written).values())
+    spatial = [v for v in views if v["class"] == "2D"]
+    assert sorted(v["name"] for v in spatial) == ["H-CRITIC", "MC-DROPOUT"]  # one panel per variant
+    for v in spatial:  # each shows the problem and its own variant's plans only
+        assert v["origin"] == "/world"
+        assert f"/world/g0/{v['name']}/**" in v["contents"]
+        assert all(f"/world/g0/{part}" in v["contents"] for part in ("workspace", "obstacles", "goal", "start"))
+        assert not any(other in q for q in v["contents"] for other in ("H-CRITIC", "MC-DROPOUT")
+                       if other != v["name"])
+    [hand] = [v for v in views if v["class"] == "3D"]
+    assert hand["origin"] == "/hand/g0"
+    series = {v["name"]: v for v in views if v["class"] == "TimeSeries"}
+    assert {v["origin"] for v in series.values()} == {"/loads/g0", "/actions/g0", "/errors", "/planner"}
+    # without hand poses or trees the plans with detail are each variant's lowest solved seed
+    [errors] = [v for v in series.values() if v["origin"] == "/errors"]
+    assert sorted(errors["contents"]) == ["/errors/g0/H-CRITIC/seed3/**", "/errors/g0/MC-DROPOUT/seed5/**"]
+    assert sum(v["class"] == "TextDocument" for v in views) == 2  # the legend, beside the panels and the planner
+
+
 def test_blueprint_shows_the_step_timeline_up_to_the_cursor_in_2d_views(written):
     views = _ranges_by_view(written)
-    assert sorted(cls for cls, _ in views.values()) == ["2D", "TextDocument", "TimeSeries"]
+    assert sorted({cls for cls, _ in views.values()}) == ["2D", "3D", "TextDocument", "TimeSeries"]
     for cls, ranges in views.values():
         if cls == "2D":  # from the start of the timeline (infinite) to the cursor itself
             assert ranges == [(TIMELINE, ("Infinite", None), ("CursorRelative", 0))]
         else:
-            assert ranges == []  # the critic's plot and the legend keep the viewer's default
-    [defaults] = _chunks(written, "Points2D:radii", static=False, store=RrdReader(written).blueprints()[0])
-    assert defaults.entity_path.endswith("/defaults")  # the per-step points' radius
-    assert defaults.to_record_batch().column("Points2D:radii").to_pylist() == [[pytest.approx(recording._POINT_RADIUS)]]
+            assert ranges == []  # the hand, the plots and the legend keep the viewer's default (latest at)
+    defaults = [c for c in _chunks(written, "Points2D:radii", static=False, store=RrdReader(written).blueprints()[0])]
+    assert len(defaults) == 2 and all(c.entity_path.endswith("/defaults") for c in defaults)  # per 2-D view
+    assert all(c.to_record_batch().column("Points2D:radii").to_pylist() == [[pytest.approx(recording._POINT_RADIUS)]]
+               for c in defaults)
 
 
 def test_blueprint_holds_the_time_range_for_every_goal(tmp_path):
-    """With several goals (tabs), each goal's 2-D view gets the range; so does the view of a run with no goal."""
+    """With several goals (tabs), each goal's variant panels get the range; so does the view of a run with no
+    goal."""
     two = [_problem(), {**_problem(), "goal": 1}]
     plans, paths = _tables()
-    for problems in (two, []):
-        path = write_recording(tmp_path / "recording.rrd", problems, plans.iloc[:0], paths.iloc[:0])
+    for problems, variants in ((two, plans.iloc[:0]), (two, plans), ([], plans.iloc[:0])):
+        path = write_recording(tmp_path / "recording.rrd", problems, variants,
+                               paths if len(variants) else paths.iloc[:0])
         spatial = [r for cls, r in _ranges_by_view(path).values() if cls == "2D"]
-        assert len(spatial) == max(1, len(problems))
+        # a panel per variant in each goal's tab; without plans one per goal (or one for the whole world)
+        assert len(spatial) == max(1, len(problems)) * max(1, variants["variant"].nunique())
         assert all(r == [(TIMELINE, ("Infinite", None), ("CursorRelative", 0))] for r in spatial)
 
 
@@ -258,9 +320,14 @@ def test_unreadable_file_raises_naming_it(written, tmp_path):
 
 
 def test_variant_names_are_escaped_consistently():
-    assert plan_entity(1, "H-CRITIC", 0) == "/world/g1/H-CRITIC/0/plan"
-    assert plan_entity(0, "a/b c", 2) == "/world/g0/a\\/b\\ c/2/plan"  # one part, not three
-    assert critic_entity(0, "MC-DROPOUT", 4) == "/critic/g0/MC-DROPOUT/4"
+    assert plan_entity(1, "H-CRITIC", 0) == "/world/g1/H-CRITIC/seed0/plan"
+    assert plan_entity(0, "a/b c", 2) == "/world/g0/a\\/b\\ c/seed2/plan"  # one part, not three
+    assert rollout_entity(0, "a/b c", 2, 7) == "/world/g0/a\\/b\\ c/seed2/rollout7"
+    assert series_root("errors", 0, "MC-DROPOUT", 4) == "/errors/g0/MC-DROPOUT/seed4"
+    assert hand_entity(2, "H-CRITIC", 1, 0) == "/hand/g2/H-CRITIC/seed1/rollout0"
+    assert tree_entity(0, "STANDARD", 3) == "/world/g0/STANDARD/seed3/tree"
+    with pytest.raises(ValueError, match="unknown series kind"):
+        series_root("critic", 0, "STANDARD", 0)
 
 
 def test_thinning_keeps_every_kth_step_and_the_last():
@@ -280,22 +347,26 @@ def _file_and_points(tmp_path, n_steps: int) -> tuple[int, dict, list[int]]:
     """The file size, the summary and the lengths of the rollouts' whole lines of a run with ``n_steps``."""
     plans, paths = _tables(n_steps)
     path = write_recording(tmp_path / f"n{n_steps}.rrd", [_problem()], plans, paths)
-    lines = [len(line) for c in _chunks(path, "LineStrips2D:strips", static=True) if c.entity_path.endswith("/rollouts")
+    lines = [len(line) for c in _chunks(path, "LineStrips2D:strips", static=True)
+             if c.entity_path.endswith("/lines")
              for line in c.to_record_batch().column("LineStrips2D:strips").to_pylist()[0]]
     return path.stat().st_size, recording_summary(path), lines
 
 
 def test_a_rollout_costs_at_most_linear_points_in_its_length(tmp_path):
-    """What was O(n * 32) per rollout of n steps (a trail strip per step) is now at most O(n) and bounded: between
+    """What was O(n * 32) per rollout of n steps (a trail strip per step) is now at most O(n) and bounded:
+    between
     n=50 and n=400 the points logged on the timeline grow less than n does and the file far less than n * 32."""
     size_50, short, lines_50 = _file_and_points(tmp_path, 50)
     size_400, long, lines_400 = _file_and_points(tmp_path, 400)
-    assert lines_50 == [50, 49, 48] * 2  # whole lines of short rollouts are kept whole (rollout k ends k early)
+    # whole lines of short rollouts are kept whole (rollout k ends k early)
+    assert sorted(lines_50) == [48, 48, 49, 49, 50, 50]
     assert len(lines_400) == 6 and all(line <= STRIP_MAX_POINTS + 1 for line in lines_400)
     rollouts, plans = short["rollouts"], short["plans"]
     assert (rollouts, plans) == (long["rollouts"], long["plans"]) == (6, 2)
-    # n = 50 <= STEP_MAX_POINTS: every step is logged, one point per plan and per rollout (O(n), not O(n * 32))
-    assert short["step_points"] == (plans + rollouts) * 50
+    # n = 50 <= STEP_MAX_POINTS: every step is logged, one point per step of each plan and rollout (O(n), not
+    # O(n * 32)); rollout k ends k steps early
+    assert short["step_points"] == plans * 50 + 2 * (50 + 49 + 48)
     # n = 400: thinned to at most STEP_MAX_POINTS + 1 steps (+ each rollout's last step) per plan
     assert long["step_points"] <= (plans + rollouts) * (STEP_MAX_POINTS + 1 + 3)
     assert long["step_points"] < 8 * short["step_points"]
@@ -306,26 +377,42 @@ def test_a_rollout_costs_at_most_linear_points_in_its_length(tmp_path):
 
 
 def test_a_default_profile_run_fits_the_commit_limit(tmp_path):
-    """140 plans x 10 rollouts of 300 steps (a default-profile horseshoe run) stays well under the limit."""
-    assert COMMIT_LIMIT_BYTES == 10 * 2**20
-    n, plans, paths = 300, [], []
+    """140 plans (7 variants x 20 seeds) x 10 rollouts of 300 steps, with the 3-D hand of 7 rollouts and the trees
+    (3,300 nodes) of 7 plans (a default-profile horseshoe run) stays under the issue's 20 MB."""
+    assert COMMIT_LIMIT_BYTES == 20 * 2**20
+    n, plans, paths, poses, trees = 300, [], [], [], []
     t = np.arange(n)
-    for seed in range(140):
-        plan_id = f"H-CRITIC/g0/s{seed}"
-        plans.append(_plan("H-CRITIC", seed, "solved", 1.0, 40.0, n))
-        ids = {"plan_id": plan_id, "variant": "H-CRITIC", "goal": 0, "plan_seed": seed, "step": t}
-        paths.append(pd.DataFrame({**ids, "kind": "plan", "rollout": -1, "x_mm": 0.1 * t, "y_mm": -0.1 * t,
-                                   "critic": 0.01 * t, "outcome": ""}))
-        for k in range(10):
-            wobble = np.random.default_rng(seed * 10 + k).normal(0.0, 0.05, (2, n)).cumsum(axis=1)
-            paths.append(pd.DataFrame({**ids, "kind": "rollout", "rollout": k, "x_mm": 0.1 * t + wobble[0],
-                                       "y_mm": -0.1 * t + wobble[1], "critic": math.nan,
-                                       "outcome": "success" if k % 3 else "collision"}))
+    one_pose, _ = _detail(n)
+    for v in range(7):
+        variant = f"V{v}"
+        for seed in range(20):
+            plan_id = f"{variant}/g0/s{seed}"
+            plans.append({**_plan(variant, seed, "solved", 1.0, 40.0, n), "plan_id": plan_id})
+            ids = {"plan_id": plan_id, "variant": variant, "goal": 0, "plan_seed": seed}
+            paths.append(pd.DataFrame({**ids, "step": t, "kind": "plan", "rollout": -1, "x_mm": 0.1 * t,
+                                       "y_mm": -0.1 * t, "critic": 0.01 * t, "outcome": "", "load_left_n": 4.0,
+                                       "load_right_n": 4.5, "u_left": 0.5, "u_right": -0.5, "actual_mm": math.nan}))
+            for k in range(10):
+                wobble = np.random.default_rng(seed * 10 + k).normal(0.0, 0.05, (2, n)).cumsum(axis=1)
+                paths.append(pd.DataFrame({**ids, "step": t, "kind": "rollout", "rollout": k,
+                                           "x_mm": 0.1 * t + wobble[0], "y_mm": -0.1 * t + wobble[1],
+                                           "critic": math.nan, "outcome": "success" if k % 3 else "collision",
+                                           "load_left_n": 4.0 + wobble[0], "load_right_n": 4.0 + wobble[1],
+                                           "u_left": math.nan, "u_right": math.nan, "actual_mm": 0.3 + 0.0 * t}))
+            if seed == 0:
+                poses.append(one_pose.assign(**ids))
+                rng = np.random.default_rng(v)
+                m = 3300
+                trees.append(pd.DataFrame({**ids, "node": np.arange(m), "parent": np.r_[-1, rng.integers(0, np.arange(
+                    1, m))], "x_mm": rng.normal(0, 10, m), "y_mm": rng.normal(-60, 10, m), "cost": rng.random(m)}))
     path = write_recording(tmp_path / "recording.rrd", [_problem()], PLANS.frame(plans),
-                           pd.concat(paths, ignore_index=True)[list(PATHS.names)])
+                           pd.concat(paths, ignore_index=True)[list(PATHS.names)],
+                           hand_poses=pd.concat(poses, ignore_index=True)[list(HAND_POSES.names)],
+                           tree=pd.concat(trees, ignore_index=True)[list(TREE.names)])
     summary = recording_summary(path)
-    assert (summary["plans"], summary["rollouts"]) == (140, 1400)
-    assert path.stat().st_size < COMMIT_LIMIT_BYTES * 0.7
+    assert (summary["plans"], summary["rollouts"], summary["hands"]) == (140, 1400, 7)
+    print(f"default-profile-sized recording: {path.stat().st_size / 2**20:.1f} MB")
+    assert path.stat().st_size < COMMIT_LIMIT_BYTES * 0.8
 
 
 def test_disabled_rerun_is_an_error_not_an_empty_file(tmp_path, monkeypatch):
@@ -364,3 +451,65 @@ def test_workspace_cells_are_the_planners_own():
     loop = circle_loop([1.0, 2.0], 3.0, segments=8)
     assert len(loop) == 9 and np.array_equal(loop[0], loop[-1])
     assert np.allclose(np.hypot(loop[:, 0] - 1.0, loop[:, 1] - 2.0), 3.0)
+
+
+def _detail(n_steps: int = N_STEPS) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Hand poses for rollout 0 of H-CRITIC seed 3 (a padded hand closing its fingers) and a tree of 5 nodes."""
+    ids = {"plan_id": "H-CRITIC/g0/s3", "variant": "H-CRITIC", "goal": 0, "plan_seed": 3}
+    t = np.arange(n_steps)
+    x, y = _rollout_xy(0, t, n_steps)
+    geometry = {"pivot_x_mm": 35.0, "proximal_length_mm": 75.0, "distal_length_mm": 55.0, "link_radius_mm": 7.0,
+                "object_radius_mm": 12.5, "object_length_mm": 30.0, "palm_pad": 1.0, "pad_radius_mm": 30.0,
+                "pad_face_mm": -87.5, "palm_face_mm": -52.0, "palm_half_width_mm": 8.0}
+    poses = HAND_POSES.frame([{**ids, "rollout": 0, "step": int(s), "q_left_proximal": 0.1 + 0.01 * s,
+                               "q_left_distal": 0.2, "q_right_proximal": 0.1, "q_right_distal": 0.2 + 0.01 * s,
+                               "object_x_mm": x[s], "object_y_mm": y[s], "object_angle_rad": 0.05 * s,
+                               "pad_mm": 0.1 * s, **geometry} for s in t])
+    tree = TREE.frame([{**ids, "node": i, "parent": p, "x_mm": float(i), "y_mm": -55.0 - i, "cost": c}
+                       for i, (p, c) in enumerate([(-1, 0.0), (0, 1.0), (0, 3.0), (1, 2.0), (3, 5.0)])])
+    return poses, tree
+
+
+def test_the_hand_is_drawn_in_3d_from_the_recorded_poses(tmp_path):
+    plans, paths = _tables()
+    poses, tree = _detail()
+    path = write_recording(tmp_path / "recording.rrd", [_problem()], plans, paths, hand_poses=poses, tree=tree)
+    summary = recording_summary(path)
+    root = hand_entity(0, "H-CRITIC", 3, 0)
+    assert summary["hands"] == 1 and summary["hand_steps"] == N_STEPS  # every step, not thinned
+    for part in ("fingers", "object", "object/mark", "palm/base", "palm/pad", "label"):
+        assert f"{root}/{part}" in summary["entity_paths"], part
+    [fingers] = [c for c in _chunks(path, "Capsules3D:translations", static=False)
+                 if c.entity_path.endswith("fingers")]
+    got = np.array(fingers.to_record_batch().column("Capsules3D:translations").to_pylist())  # (step, link, xyz)
+    starts, _, _ = finger_capsules(poses[["q_left_proximal", "q_left_distal", "q_right_proximal",
+                                          "q_right_distal"]].to_numpy(), 35.0, 75.0, 55.0)
+    assert got.shape == (N_STEPS, 4, 3) and np.allclose(got, starts, atol=1e-4)
+    [obj] = [c for c in _chunks(path, "Cylinders3D:centers", static=False) if c.entity_path == f"{root}/object"]
+    centers = np.array(obj.to_record_batch().column("Cylinders3D:centers").to_pylist())[:, 0]
+    assert np.allclose(centers[:, :2], poses[["object_x_mm", "object_y_mm"]].to_numpy(), atol=1e-4)
+    # the blueprint features the plan with detail: its series, its hand; the tree joins each node to its parent
+    views = list(_views(path).values())
+    [errors] = [v for v in views if v["origin"] == "/errors"]
+    assert errors["contents"] == ["/errors/g0/H-CRITIC/seed3/**"]
+    [strips] = [c for c in _chunks(path, "LineStrips2D:strips", static=True)
+                if c.entity_path == tree_entity(0, "H-CRITIC", 3)]
+    lines = strips.to_record_batch().column("LineStrips2D:strips").to_pylist()[0]
+    assert len(lines) == 4 and lines[3] == [[3.0, -58.0], [4.0, -59.0]]  # node 4 from its parent 3
+    [colors] = [c for c in _chunks(path, "LineStrips2D:colors", static=True)
+                if c.entity_path == tree_entity(0, "H-CRITIC", 3)]
+    rgba = colors.to_record_batch().column("LineStrips2D:colors").to_pylist()[0]
+    assert [c & 0xFF for c in rgba] == [recording.TREE_ALPHA] * 4
+    assert len(set(rgba)) == 4  # four costs, four colours
+
+
+def test_a_tree_or_poses_of_an_unknown_plan_are_refused(tmp_path):
+    plans, paths = _tables()
+    poses, tree = _detail()
+    with pytest.raises(ValueError, match="tree refer to plans"):
+        write_recording(tmp_path / "recording.rrd", [_problem()], plans, paths, tree=tree.assign(plan_id="x"))
+    with pytest.raises(ValueError, match="hand_poses refer to plans"):
+        write_recording(tmp_path / "recording.rrd", [_problem()], plans, paths, hand_poses=poses.assign(plan_id="x"))
+    with pytest.raises(ValueError, match="parent node"):
+        write_recording(tmp_path / "recording.rrd", [_problem()], plans, paths, tree=tree.assign(parent=9))
+    assert list(tmp_path.iterdir()) == []

@@ -1,5 +1,5 @@
 """The committed results stand alone: each rebuilds its report byte-identically from what is committed, and a
-planning result's recording (committed when at most 10 MB) opens with ``bench-critic replay``."""
+planning result's recording (committed when at most COMMIT_LIMIT_BYTES) opens with ``bench-critic replay``."""
 
 from __future__ import annotations
 
@@ -45,7 +45,8 @@ def test_a_planning_result_carries_its_recording_or_says_why_not(result, capsys)
         assert code == 0 and str(recording) in captured.out
     else:
         assert read_manifest(result).get("recording_bytes", COMMIT_LIMIT_BYTES + 1) > COMMIT_LIMIT_BYTES
-        assert code == 1 and "committed results carry their recording only up to 10 MB" in captured.err
+        limit = COMMIT_LIMIT_BYTES // 2**20
+        assert code == 1 and f"committed results carry their recording only up to {limit} MB" in captured.err
 
 
 def test_at_least_one_committed_recording_replays():

@@ -36,10 +36,13 @@ def test_committed_tables_fit_exactly(stem):
     stored = pd.read_parquet(ROOT / "results" / f"{stem}.parquet")
     table = read_table(ROOT / "results" / stem, schema)
     assert table is not stored and table.equals(stored)  # checked, not changed
-    assert tuple(stored.columns) == schema.names
-    assert {c: str(t) for c, t in stored.dtypes.items()} == schema.dtypes
+    # every declared column in order; an optional one only where the run that wrote it already had it
+    declared = tuple(n for n in schema.names if n in stored.columns or not schema.column(n).optional)
+    assert tuple(stored.columns) == declared
+    assert {c: str(t) for c, t in stored.dtypes.items()} == {n: schema.dtypes[n] for n in declared}
     if schema is not schemas.ACTION_CHANGES:  # built from columns (int32 episodes), not from rows
-        pd.testing.assert_frame_equal(schema.frame(stored.to_dict("records")), stored, check_exact=True)
+        rebuilt = schema.frame(stored.to_dict("records"))[list(declared)]
+        pd.testing.assert_frame_equal(rebuilt, stored, check_exact=True)
 
 
 def test_frame_builds_the_declared_table():

@@ -31,6 +31,8 @@ class Rollout:
     states: np.ndarray  # (T' + 1, d) the hand's full recorded states (positions and loads)
     rmse_mm: float
     final_distance_mm: float
+    poses: np.ndarray | None = None  # (T' + 1, len(POSE_NAMES)) the hand's pose per state, where recorded
+    geometry: np.ndarray | None = None  # (len(GEOMETRY_NAMES),) the sizes of this rollout's hand, where recorded
 
     @property
     def success(self) -> bool:
@@ -56,15 +58,19 @@ def outcome_of(positions: np.ndarray, failure: Failure, problem: Problem) -> str
 
 
 def roll_out(hand_config: HandConfig, seed: int, actions: np.ndarray, planned: np.ndarray, problem: Problem,
-             count: int, stream_index: tuple[int, ...]) -> list[Rollout]:
+             count: int, stream_index: tuple[int, ...], poses: int = 0) -> list[Rollout]:
     """``count`` open-loop rollouts of ``actions`` on the scenario's hand (hand seed from ``seed``); rollout
-    k resets with ``stream(seed, "rollout", *stream_index, k)``."""
+    k resets with ``stream(seed, "rollout", *stream_index, k)``. The first ``poses`` rollouts also record the
+    hand's pose at every step and its geometry (what the recording draws the hand from); recording them does not
+    change the trajectory."""
     out = []
     with CompliantHand(hand_config, hand_seed(seed)) as hand:
         for k in range(count):
             hand.reset(stream(seed, "rollout", *stream_index, k))
-            traj = hand.rollout(actions)
+            record = k < poses
+            traj = hand.rollout(actions, poses=record)
             xy = traj.states[:, :2]
             out.append(Rollout(k, outcome_of(xy, traj.failure, problem), xy, traj.states,
-                               tracking_rmse(xy, planned), float(problem.goal_distance(xy[-1]))))
+                               tracking_rmse(xy, planned), float(problem.goal_distance(xy[-1])),
+                               traj.poses, hand.geometry() if record else None))
     return out

@@ -31,6 +31,7 @@ from bench_critic.data.store import Dataset, data_key, split_episodes
 from bench_critic.evaluation.rollouts import roll_out
 from bench_critic.executors import Executor
 from bench_critic.experiments import KINDS, Kind
+from bench_critic.hand.spec import GEOMETRY_NAMES, POSE_NAMES
 from bench_critic.models.fitting import failure_classifier
 from bench_critic.planning.config import YARDSTICK, GoalSpec, PlanningConfig
 from bench_critic.planning.costs import CriticEdges
@@ -41,7 +42,7 @@ from bench_critic.scenario import Scenario
 from bench_critic.seeding import generator, stream
 from bench_critic.tracking.atomic import atomic_write_text
 from bench_critic.tracking.rundir import RunDir
-from bench_critic.tracking.schemas import EDGES, PATHS, PLANS, ROLLOUTS, SCORES
+from bench_critic.tracking.schemas import EDGES, HAND_POSES, PATHS, PLANS, ROLLOUTS, SCORES, TREE
 from bench_critic.tracking.tables import read_table, write_table
 
 
@@ -159,16 +160,27 @@ def segment_scores(plan: Plan, cost: CriticEdges, states: np.ndarray | None = No
                      plan.segment_durations[which], histories, None)
 
 
+def executed_segments(plan: Plan, states: np.ndarray, model, n_h: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The plan's segments a rollout (its ``states``) executed in full, and the model's actual (future, history)
+    errors over each from the rollout's own state (Algorithm 1's conventions)."""
+    starts, durations = segment_starts(plan), plan.segment_durations
+    done = np.flatnonzero(starts + durations <= len(states) - 1)
+    if not len(done):
+        return done, np.zeros(0), np.zeros(0)
+    future, history = window_errors(model, states, plan.actions[:len(states) - 1], starts[done], durations[done], n_h)
+    return done, future, history
+
+
 def executed_edges(plan: Plan, rollout, model, critics: dict, n_h: int, ids: dict) -> list[dict]:
     """Each segment a rollout executed in full, as a tree edge the hand actually ran: the model's actual
     (future, history) errors over it from the rollout's own state (Algorithm 1's conventions), and each critic's
     prediction for it from that state and from the planned state (what the planner asked)."""
-    starts, durations = segment_starts(plan), plan.segment_durations
-    done = np.flatnonzero(starts + durations <= len(rollout.states) - 1)
+    if not critics:
+        return []
+    done, future, history = executed_segments(plan, rollout.states, model, n_h)
     if not len(done):
         return []
-    future, history = window_errors(model, rollout.states, plan.actions[:len(rollout.states) - 1], starts[done],
-                                    durations[done], n_h)
+    starts, durations = segment_starts(plan), plan.segment_durations
     rows = []
     for name, critic in critics.items():
         cost = CriticEdges(None, critic, n_h)
@@ -180,6 +192,23 @@ def executed_edges(plan: Plan, rollout, model, critics: dict, n_h: int, ids: dic
                   "predicted_planned_mm": float(q), "error_future_mm": float(f), "error_history_mm": float(h)}
                  for j, a, r, q, f, h in zip(done, actual, real, planned, future, history, strict=True)]
     return rows
+
+
+def step_actuals(plan: Plan, states: np.ndarray, model, critic, n_h: int) -> np.ndarray:
+    """Per step of a rollout (``states``, T'+1 of them), the model's actual error over the plan's segment that
+    step's action belongs to, as ``critic`` defines its target; NaN where the segment was not run in full (and at
+    the last state, which starts no action) -- the yardstick's ``critic`` column of the plan rows, measured."""
+    out = np.full(len(states), np.nan)
+    done, future, history = executed_segments(plan, states, model, n_h)
+    actual = future + history if critic.target == "future+history" else future
+    starts, durations = segment_starts(plan), plan.segment_durations
+    for j, a in zip(done, actual, strict=True):
+        out[starts[j]:starts[j] + durations[j]] = a
+    return out
+
+
+def _loads(states: np.ndarray, t: int) -> tuple[float, float]:
+    return (float(states[t, 2]), float(states[t, 3])) if states.shape[1] >= 4 else (float("nan"), float("nan"))
 
 
 # ---------------------------------------------------------------------- cells
@@ -212,8 +241,10 @@ def run_cell(cell: Cell) -> dict[str, list[dict]]:
     plan = planner.solve(stream(sc.seed, "plan", cell.goal, cell.seed))
     ids = {"plan_id": cell.plan_id, "variant": cell.variant, "goal": cell.goal, "plan_seed": cell.seed}
     yard = np.full(len(plan.actions), np.nan)
+    yardstick = None
     if any(v.critic == YARDSTICK for v in cfg.variants) and plan.solved:
-        scores = segment_scores(plan, CriticEdges(None, built_critic(setup, sc, cell.cache_root, YARDSTICK), n_h))
+        yardstick = built_critic(setup, sc, cell.cache_root, YARDSTICK)
+        scores = segment_scores(plan, CriticEdges(None, yardstick, n_h))
         yard = np.repeat(scores, plan.segment_durations)
     stats = plan.stats.summary()
     plan_row = {**ids, "status": plan.status, "cost": plan.cost, "path_length_mm": plan.path_length_mm,
@@ -226,26 +257,46 @@ def run_cell(cell: Cell) -> dict[str, list[dict]]:
                 "last_improvement_iteration": (plan.stats.best_cost_trace[-1][0] if plan.stats.best_cost_trace
                                                else -1),
                 "best_cost_trace": json.dumps(plan.stats.best_cost_trace)}
-    paths = [{**ids, "kind": "plan", "rollout": -1, "step": t, "x_mm": x, "y_mm": y,
-              "critic": float(yard[t]) if t < len(yard) else float("nan"), "outcome": ""}
+    nan = float("nan")
+    paths = [{**ids, "kind": "plan", "rollout": -1, "step": t, "x_mm": float(x), "y_mm": float(y),
+              "critic": float(yard[t]) if t < len(yard) else nan, "outcome": "",
+              **dict(zip(("load_left_n", "load_right_n"), _loads(plan.states, t), strict=True)),
+              "u_left": float(plan.actions[t, 0]) if t < len(plan.actions) else nan,
+              "u_right": float(plan.actions[t, 1]) if t < len(plan.actions) else nan, "actual_mm": nan}
              for t, (x, y) in enumerate(plan.states[:, :2])] if plan.solved else []
-    rollouts, edges = [], []
+    rollouts, edges, poses = [], [], []
+    detail = cell.seed < cfg.detail_plans
     scoring = {name: built_critic(setup, sc, cell.cache_root, name) for name in cell.score_with}
     if plan.solved:
         for r in roll_out(sc.hand, sc.seed, plan.actions, plan.states, problem, cfg.rollouts,
-                          (cell.goal, cell.seed)):
+                          (cell.goal, cell.seed), poses=cfg.detail_rollouts if detail else 0):
             edges += executed_edges(plan, r, setup.critics.model, scoring, n_h, ids)
             rollouts.append({**ids, "rollout": r.index, "success": r.success, "outcome": r.outcome,
                              "rmse_mm": r.rmse_mm, "final_distance_mm": r.final_distance_mm,
                              "steps_executed": len(r.positions) - 1})
-            paths += [{**ids, "kind": "rollout", "rollout": r.index, "step": t, "x_mm": x, "y_mm": y,
-                       "critic": float("nan"), "outcome": r.outcome} for t, (x, y) in enumerate(r.positions)]
+            actual = (step_actuals(plan, r.states, setup.critics.model, yardstick, n_h) if yardstick is not None
+                      else np.full(len(r.states), nan))
+            paths += [{**ids, "kind": "rollout", "rollout": r.index, "step": t, "x_mm": float(x), "y_mm": float(y),
+                       "critic": nan, "outcome": r.outcome,
+                       **dict(zip(("load_left_n", "load_right_n"), _loads(r.states, t), strict=True)),
+                       "u_left": nan, "u_right": nan, "actual_mm": float(actual[t])}
+                      for t, (x, y) in enumerate(r.positions)]
+            if r.poses is not None:
+                poses += [{**ids, "rollout": r.index, "step": t, **dict(zip(POSE_NAMES, map(float, pose), strict=True)),
+                           **dict(zip(GEOMETRY_NAMES, map(float, r.geometry), strict=True))}
+                          for t, pose in enumerate(r.poses)]
+    tree = []
+    if detail and plan.tree is not None:
+        t_ = plan.tree
+        tree = [{**ids, "node": i, "parent": int(t_.parent[i]), "x_mm": float(t_.xy[i, 0]), "y_mm": float(t_.xy[i, 1]),
+                 "cost": float(t_.cost[i])} for i in range(len(t_.parent))]
     scores = []
     for name, critic in scoring.items() if plan.solved else ():
         values = segment_scores(plan, CriticEdges(None, critic, n_h))
         scores.append({**ids, "critic": name, "sum_mm": float(values.sum()), "mean_mm": float(values.mean()),
                        "weighted_mm": float(np.average(values, weights=plan.segment_durations))})
-    return {"plans": [plan_row], "rollouts": rollouts, "paths": paths, "scores": scores, "edges": edges}
+    return {"plans": [plan_row], "rollouts": rollouts, "paths": paths, "scores": scores, "edges": edges,
+            "hand_poses": poses, "tree": tree}
 
 
 def cells(sc: Scenario, cache_root: str | Path, n_goals: int, score_with: tuple[str, ...] = ()) -> list[Cell]:
@@ -273,19 +324,20 @@ def plan_and_record(sc: Scenario, run_dir: RunDir, cache_root: str | Path, execu
     specs = [p.spec(g) for g, p in enumerate(problems)]  # what reports and the recording draw
     atomic_write_text(run_dir.path / "problem.json", json.dumps({"problems": specs}, indent=1))
     todo = cells(sc, cache_root, len(problems), score_with)
-    out: dict[str, list[dict]] = {"plans": [], "rollouts": [], "paths": [], "scores": [], "edges": []}
+    out: dict[str, list[dict]] = {"plans": [], "rollouts": [], "paths": [], "scores": [], "edges": [],
+                                  "hand_poses": [], "tree": []}
     with run_dir.stage("plan_and_roll_out"):
         for res in run_dir.map_cells("plan_and_roll_out", run_cell, todo, [c.plan_id for c in todo], executor,
                                      progress):
             for k in out:
-                out[k] += res[k]
+                out[k] += res.get(k, [])  # cells stored before the recording's detail existed carry none
     tables = {s.name: s.frame(out[s.name])
-              for s in (PLANS, ROLLOUTS, PATHS, *((SCORES, EDGES) if score_with else ()))}
-    for name, table in tables.items():  # the per-edge table is large: parquet only
-        write_table(table, run_dir.path / name, csv=name != EDGES.name)
+              for s in (PLANS, ROLLOUTS, PATHS, HAND_POSES, TREE, *((SCORES, EDGES) if score_with else ()))}
+    for name, table in tables.items():  # the per-edge and per-node tables are large: parquet only
+        write_table(table, run_dir.path / name, csv=name not in (EDGES.name, TREE.name, HAND_POSES.name))
     with run_dir.stage("recording"):
         size = record(run_dir.path)
-    run_dir.record(recording_bytes=size)  # whether results/ may commit it (10 MB at most)
+    run_dir.record(recording_bytes=size)  # whether results/ may commit it (COMMIT_LIMIT_BYTES)
     return tables
 
 
@@ -297,9 +349,11 @@ def record(run_dir: str | Path) -> int:
     run_dir = Path(run_dir)
     manifest = read_manifest(run_dir)
     specs = json.loads((run_dir / "problem.json").read_text())["problems"]
+    optional = {schema.name: read_table(run_dir / schema.name, schema) if (run_dir / f"{schema.name}.parquet").exists()
+                else None for schema in (HAND_POSES, TREE)}  # runs from before the recording's detail lack them
     written = write_recording(run_dir / "recording.rrd", specs, read_table(run_dir / "plans", PLANS),
-                              read_table(run_dir / "paths", PATHS),
-                              recording_id=f"{manifest['scenario']}-{manifest['hash']}")
+                              read_table(run_dir / "paths", PATHS), hand_poses=optional[HAND_POSES.name],
+                              tree=optional[TREE.name], recording_id=f"{manifest['scenario']}-{manifest['hash']}")
     return written.stat().st_size
 
 

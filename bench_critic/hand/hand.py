@@ -30,7 +30,7 @@ from bench_critic.hand.build import MM, Bodies, build_scene
 from bench_critic.hand.config import HandConfig
 from bench_critic.hand.errors import GraspError
 from bench_critic.hand.params import HandParams, perturb
-from bench_critic.hand.spec import TWO_FINGER_SPEC
+from bench_critic.hand.spec import GEOMETRY_NAMES, TWO_FINGER_SPEC
 from bench_critic.seeding import child_seed
 
 # Every registered hand design observes and acts through this spec (``bench_critic/hand/spec.py``); each
@@ -55,6 +55,7 @@ class Trajectory:
     states: np.ndarray  # (T + 1, 4) for T executed steps
     actions: np.ndarray  # (T, 2) the actions executed (the sequence is cut at a failure)
     failure: Failure  # the failure that ended it, or NONE
+    poses: np.ndarray | None = None  # (T + 1, len(POSE_NAMES)) the hand's pose at each state, when asked for
 
 
 @contextlib.contextmanager
@@ -185,8 +186,9 @@ class CompliantHand:
             self._failed = failure
         return self.state, failure
 
-    def rollout(self, actions) -> Trajectory:
-        """Step through ``actions`` (T, 2) from the current state, stopping at the first failure."""
+    def rollout(self, actions, poses: bool = False) -> Trajectory:
+        """Step through ``actions`` (T, 2) from the current state, stopping at the first failure; with ``poses``,
+        the trajectory carries the hand's :meth:`pose` at every state (read after each step, nothing re-run)."""
         acts = np.asarray(actions, dtype=float)
         if acts.ndim != 2 or acts.shape[1] != ACTION_DIM:
             raise ValueError(f"actions must have shape (T, {ACTION_DIM}), got shape {acts.shape}")
@@ -196,14 +198,31 @@ class CompliantHand:
             except ValueError as err:
                 raise ValueError(f"actions[{t}]: {err}") from None
         states = [self.state]
+        recorded = [self.pose()] if poses else None
         failure = Failure.NONE
         for t in range(len(acts)):
             s, failure = self.step(acts[t])
             states.append(s)
+            if recorded is not None:
+                recorded.append(self.pose())
             if failure is not Failure.NONE:
                 acts = acts[: t + 1]
                 break
-        return Trajectory(states=np.array(states), actions=acts.copy(), failure=failure)
+        return Trajectory(states=np.array(states), actions=acts.copy(), failure=failure,
+                          poses=None if recorded is None else np.array(recorded))
+
+    def pose(self) -> np.ndarray:
+        """The hand's configuration now, as :data:`POSE_NAMES` says: enough to draw it (with :meth:`geometry`)."""
+        b = self._require_bodies()
+        cid = self._client._client
+        obj = p.getJointStates(b.obj, b.object_joints, cid)
+        pad = p.getJointState(b.hand, b.pad_joint, cid)[0] / MM if b.pad_joint is not None else 0.0
+        return np.array([*self.joint_angles(), obj[0][0] / MM, obj[1][0] / MM, obj[2][0], pad])
+
+    def geometry(self) -> np.ndarray:
+        """The sizes of this rollout's hand, as :data:`GEOMETRY_NAMES` says (its parameters, jitter included)."""
+        pr = self.params
+        return np.array([float(getattr(pr, name)) for name in GEOMETRY_NAMES])
 
     def joint_angles(self) -> np.ndarray:
         """Finger joint angles (left prox, left dist, right prox, right dist), rad."""

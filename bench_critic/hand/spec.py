@@ -47,6 +47,20 @@ TWO_FINGER_SPEC = SystemSpec(
 )
 
 
+# What the simulator reports of a hand beyond its state, to draw it (``CompliantHand.pose`` / ``geometry``).
+POSE_NAMES = ("q_left_proximal", "q_left_distal", "q_right_proximal", "q_right_distal", "object_x_mm",
+              "object_y_mm", "object_angle_rad", "pad_mm")
+"""What ``CompliantHand.pose`` returns: the four finger joint angles (rad, positive closes), the object's
+planar pose (its centre in mm, its rotation about the cylinder axis in rad) and the palm pad's travel up from its
+rest (mm; 0 for a rigid palm)."""
+
+GEOMETRY_NAMES = ("pivot_x_mm", "proximal_length_mm", "distal_length_mm", "link_radius_mm", "object_radius_mm",
+                  "object_length_mm", "palm_pad", "pad_radius_mm", "pad_face_mm", "palm_face_mm",
+                  "palm_half_width_mm")
+"""What ``CompliantHand.geometry`` returns: the sizes (mm) the scene is built from (``hand/build.py``), as this
+rollout's parameters have them (``palm_pad`` 1.0 or 0.0)."""
+
+
 @dataclass(frozen=True)
 class HandModel:
     """One registered hand design."""

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from pydantic import Field, SerializeAsAny, field_validator, model_validator
+from pydantic import Field, SerializeAsAny, field_validator, model_serializer, model_validator
 
 from bench_critic.config_base import MAX_COUNT, PositiveFloat, PositiveInt, Strict
 from bench_critic.planning.geometry import Circle, Obstacle, Polygon, horseshoe
@@ -116,6 +116,21 @@ class PlanningConfig(Strict):
     # A registered planner's settings (bench-critic list); ``name`` selects it, the tree planner by default.
     planner: SerializeAsAny[PlannerConfig] = Field(
         default_factory=lambda: PLANNERS.validate_config({}, default=DEFAULT_PLANNER))
+    # What the recording shows in detail (nothing else depends on it): for the first ``detail_plans`` plan seeds of
+    # each (goal, variant), the planner's tree, and for their first ``detail_rollouts`` rollouts the hand's pose at
+    # every step (the 3-D hand and its loads). Leaving both at 1 keeps the scenario's hash as it was before they
+    # existed (they are left out of it then).
+    detail_plans: Annotated[int, Field(ge=0, le=MAX_COUNT)] = 1
+    detail_rollouts: Annotated[int, Field(ge=0, le=MAX_COUNT)] = 1
+
+    @model_serializer(mode="wrap")
+    def _detail_as_before(self, handler):
+        out = handler(self)
+        if isinstance(out, dict):
+            for name in ("detail_plans", "detail_rollouts"):
+                if out.get(name) == 1:
+                    out.pop(name)
+        return out
 
     @field_validator("planner", mode="before")
     @classmethod

@@ -116,9 +116,19 @@ class PlanStats:
         return out
 
 
+@dataclass(frozen=True)
+class TreeNodes:
+    """The search tree a plan came from: each node's position, its parent (-1 for the root) and its cost-to-come."""
+
+    xy: np.ndarray  # (N, 2) mm
+    parent: np.ndarray  # (N,) int64
+    cost: np.ndarray  # (N,)
+
+
 @dataclass
 class Plan:
-    """The best solution found: predicted states per step, actions per step, and its segments."""
+    """The best solution found: predicted states per step, actions per step, and its segments (and, from the tree
+    planner, the tree it searched)."""
 
     status: str  # "solved" | "no_solution"
     states: np.ndarray  # (T + 1, D) the model's prediction along the plan
@@ -129,6 +139,7 @@ class Plan:
     cost: float
     path_length_mm: float
     stats: PlanStats
+    tree: TreeNodes | None = None
 
     @property
     def solved(self) -> bool:
@@ -366,10 +377,11 @@ class Planner:
         search.greedy = [g if g is not None and tree.active[g] else None for g in search.greedy]
 
     def _extract(self, tree: Tree, node: int, stats: PlanStats) -> Plan:
+        nodes = TreeNodes(tree.state[:tree.n, :2].copy(), tree.parent[:tree.n].copy(), tree.cost[:tree.n].copy())
         if node < 0:
             empty = np.zeros((0, 2))
             return Plan("no_solution", self.problem.start[None].copy(), empty, empty, np.zeros(0, dtype=np.int64),
-                        np.zeros(0), float("nan"), float("nan"), stats)
+                        np.zeros(0), float("nan"), float("nan"), stats, nodes)
         chain = []
         while node > 0:
             chain.append(node)
@@ -379,4 +391,5 @@ class Planner:
         seg_a = tree.action[chain].copy()
         seg_d = tree.duration[chain].copy()
         return Plan("solved", np.concatenate(states), np.repeat(seg_a, seg_d, axis=0), seg_a, seg_d,
-                    tree.edge_cost[chain].copy(), float(tree.cost[chain[-1]]), float(tree.length[chain[-1]]), stats)
+                    tree.edge_cost[chain].copy(), float(tree.cost[chain[-1]]), float(tree.length[chain[-1]]), stats,
+                    nodes)

@@ -26,7 +26,7 @@ from bench_critic.reports.planning_stats import (
 )
 from bench_critic.tracking.atomic import atomic_write, atomic_write_text
 from bench_critic.tracking.rundir import read_manifest
-from bench_critic.tracking.schemas import FAILURES, PATHS, PLANS, ROLLOUTS
+from bench_critic.tracking.schemas import FAILURES, HAND_POSES, PATHS, PLANS, ROLLOUTS
 from bench_critic.tracking.tables import read_table
 
 # --- Table I ------------------------------------------------------------------------------------------------
@@ -239,6 +239,35 @@ def write_planning_report(run_dir: str | Path) -> str:
               "![plans](plans.png)", "", "![success rate](success.png)", "",
               "Anytime behaviour: share of plans solved, best cost relative to each plan's final best, and the best "
               "solution's path length over the search's wall time (median and interquartile band over plans):", "",
-              "![anytime](anytime.png)", "", "## What this does not show", "",
+              "![anytime](anytime.png)", "", *_replay_lines(run_dir), "## What this does not show", "",
               *_caveats(summary, plans, rollouts), ""]
     return write_report(run_dir, lines)
+
+
+def _replay_lines(run_dir: Path) -> list[str]:
+    """What the run's Rerun recording shows, which rollouts carry the 3-D hand, and its screenshots if any."""
+    lines = ["## Replay", ""]
+    poses = run_dir / f"{HAND_POSES.name}.parquet"
+    if not poses.exists():
+        return [*lines, "`bench-critic replay` on this directory opens `recording.rrd` in the Rerun viewer. This run "
+                "predates the recorded hand poses and planner trees, and its recording keeps the layout of the commit "
+                "that made it (one 2-D view per goal); `bench-critic report --recording` on this directory rewrites "
+                "it in the current layout, without the 3-D hand (whose poses only a rerun records).", ""]
+    lines.append("`bench-critic replay` on this directory opens `recording.rrd` in the Rerun viewer: per goal one 2-D "
+                 "panel per variant (plans, every rollout on its own entity coloured by outcome, a marker where each "
+                 "ended, the planner's tree of the plans with detail), the 3-D hand, tendon loads (planned and "
+                 "measured), the plan's actions, the critic's predicted error against the model's actual error along "
+                 "the plan, and the planner's best cost over iterations.")
+    chosen = read_table(run_dir / HAND_POSES.name, HAND_POSES).drop_duplicates(["plan_id", "rollout"])
+    if len(chosen):
+        named = ", ".join(f"{r.plan_id} rollout {r.rollout}" for r in chosen.itertuples(index=False))
+        lines += ["", f"The 3-D hand and the measured loads are recorded for {len(chosen)} rollouts (the first "
+                  "`planning.detail_rollouts` rollouts of the first `planning.detail_plans` plan seeds of each goal "
+                  f"and variant): {named}."]
+    else:
+        lines += ["", "No rollout recorded the hand's pose (no plan with detail was solved)."]
+    shots = sorted(run_dir.glob("replay_*.png"))
+    if shots:
+        lines += ["", "The recording in the Rerun web viewer (headless Chromium; `scripts/replay_screenshots.py`):", ""]
+        lines += [f"![{shot.stem}]({shot.name})" for shot in shots]
+    return [*lines, ""]

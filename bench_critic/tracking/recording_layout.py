@@ -1,10 +1,11 @@
 """Where and what the Rerun recording draws, without logging anything: entity paths and the shapes (mm).
 
-Entity path parts: ``g{goal}`` and the plan seed are integers (a plan's rollouts share one entity). A variant name
+Entity path parts: ``g{goal}``, ``seed{plan seed}`` and ``rollout{k}`` carry integers. A variant name
 is one part, escaped by Rerun's own :func:`rerun.escape_entity_path_part`: ASCII letters, digits, ``-``, ``_`` and
 ``.`` (and non-ASCII letters) are kept as they are, so ``H-CRITIC`` and ``MC-DROPOUT`` stay readable; anything else
-(``/``, a space, ...) is backslash-escaped, which is lossless. Use :func:`plan_entity`, :func:`rollouts_entity` and
-:func:`critic_entity` rather than building paths by hand. The full layout is in :mod:`bench_critic.tracking.recording`.
+(``/``, a space, ...) is backslash-escaped, which is lossless. Use the functions below rather than building paths
+by hand. The full layout is in :mod:`bench_critic.tracking.recording`. The hand's kinematics for the 3-D view
+(:func:`finger_capsules`) are here too: plain numpy.
 
 The shapes are plain numpy arrays of [x, y] positions in mm: circles and obstacles as closed loops, the workspace as
 the centres of its occupied cells (:func:`bench_critic.planning.problem.workspace_cell_centres`, the planner's own
@@ -26,8 +27,8 @@ from bench_critic.planning.problem import workspace_cell_centres
 STEP_MAX_POINTS = 64
 """A planned or rolled-out path of n steps is logged on the ``step`` timeline at every ``k``-th step,
 ``k = ceil(n / STEP_MAX_POINTS)``, and at its last step: at most ``STEP_MAX_POINTS + 1`` positions (all of them when
-``n <= STEP_MAX_POINTS``), so what a path costs on the timeline does not grow with its length. A plan's rollouts
-are logged together at every ``k``-th of the steps any of them has (same rule) and at each one's last step."""
+``n <= STEP_MAX_POINTS``), so what a path costs on the timeline does not grow with its length. Each rollout is
+thinned the same way, on its own steps."""
 
 STRIP_MAX_POINTS = 128
 """A rollout's static full line keeps every ``ceil(n / STRIP_MAX_POINTS)``-th position and its last one (the same
@@ -53,9 +54,14 @@ def goal_entity(goal: int) -> str:
     return f"/world/g{int(goal)}"
 
 
+def variant_root(goal: int, variant: str) -> str:
+    """``/world/g{goal}/{variant}``: everything a variant's plans draw in the plane."""
+    return f"{goal_entity(goal)}/{_part(variant)}"
+
+
 def plan_root(goal: int, variant: str, plan_seed: int) -> str:
-    """``/world/g{goal}/{variant}/{plan_seed}``: everything about one plan."""
-    return f"{goal_entity(goal)}/{_part(variant)}/{int(plan_seed)}"
+    """``/world/g{goal}/{variant}/seed{plan_seed}``: everything drawn in the plane about one plan."""
+    return f"{variant_root(goal, variant)}/seed{int(plan_seed)}"
 
 
 def plan_entity(goal: int, variant: str, plan_seed: int) -> str:
@@ -63,14 +69,41 @@ def plan_entity(goal: int, variant: str, plan_seed: int) -> str:
     return f"{plan_root(goal, variant, plan_seed)}/plan"
 
 
-def rollouts_entity(goal: int, variant: str, plan_seed: int) -> str:
-    """The entity of all of a plan's rollouts: one static line and one point per step per rollout."""
-    return f"{plan_root(goal, variant, plan_seed)}/rollouts"
+def rollout_entity(goal: int, variant: str, plan_seed: int, rollout: int) -> str:
+    """The entity of one rollout of a plan: its position per step."""
+    return f"{plan_root(goal, variant, plan_seed)}/rollout{int(rollout)}"
 
 
-def critic_entity(goal: int, variant: str, plan_seed: int) -> str:
-    """The time series of the critic's predicted error along a plan."""
-    return f"/critic/g{int(goal)}/{_part(variant)}/{int(plan_seed)}"
+def lines_entity(goal: int, variant: str, plan_seed: int) -> str:
+    """The whole lines of all of a plan's rollouts (one labelled strip per rollout, in rollout order)."""
+    return f"{plan_root(goal, variant, plan_seed)}/lines"
+
+
+def ends_entity(goal: int, variant: str, plan_seed: int) -> str:
+    """The markers of where and how each of a plan's rollouts ended, each at its last step."""
+    return f"{plan_root(goal, variant, plan_seed)}/ends"
+
+
+def tree_entity(goal: int, variant: str, plan_seed: int) -> str:
+    """The planner's search tree of a plan (plans with detail)."""
+    return f"{plan_root(goal, variant, plan_seed)}/tree"
+
+
+def series_root(kind: str, goal: int, variant: str, plan_seed: int) -> str:
+    """``/{kind}/g{goal}/{variant}/seed{plan_seed}``: a plan's time series of one kind (:data:`SERIES_KINDS`)."""
+    if kind not in SERIES_KINDS:
+        raise ValueError(f"unknown series kind {kind!r} (expected one of {SERIES_KINDS})")
+    return f"/{kind}/g{int(goal)}/{_part(variant)}/seed{int(plan_seed)}"
+
+
+SERIES_KINDS = ("errors", "loads", "actions", "planner")
+"""The time-series roots: the critic's predicted error and the rollouts' actual error along a plan, the tendon
+loads (planned and measured), the plan's actions, and the planner's best cost over iterations."""
+
+
+def hand_entity(goal: int, variant: str, plan_seed: int, rollout: int) -> str:
+    """The 3-D hand of one rollout with a recorded pose."""
+    return f"/hand/g{int(goal)}/{_part(variant)}/seed{int(plan_seed)}/rollout{int(rollout)}"
 
 
 # ---------------------------------------------------------------------------------------------------------------------
@@ -135,3 +168,36 @@ def thinned(n: int, max_points: int = STEP_MAX_POINTS) -> np.ndarray:
     stride = max(1, math.ceil(n / max_points))
     keep = np.arange(0, n, stride, dtype=np.int64)
     return keep if keep[-1] == n - 1 else np.append(keep, n - 1)
+
+
+# ---------------------------------------------------------------------------------------------------------------------
+# The hand in 3-D (mm, the hand's own frame: palm at the origin, fingers hanging along -y, x-y the finger plane)
+
+FINGER_LINKS = ("left proximal", "left distal", "right proximal", "right distal")
+
+
+def _axis_quaternion(phi: np.ndarray) -> np.ndarray:
+    """Quaternions (x, y, z, w) that turn +z (a capsule's axis) into the in-plane direction (sin phi, -cos phi, 0):
+    a quarter turn about x (+z to -y), then ``phi`` about z."""
+    s45 = c45 = math.sqrt(0.5)
+    sz, cz = np.sin(phi / 2.0), np.cos(phi / 2.0)
+    return np.stack([cz * s45, sz * s45, sz * c45, cz * c45], axis=-1)
+
+
+def finger_capsules(q: np.ndarray, pivot_x: np.ndarray, l1: np.ndarray, l2: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The four finger links (:data:`FINGER_LINKS`) at joint angles ``q`` (T, 4: left proximal, left distal, right
+    proximal, right distal; rad, positive closes) as capsules: their start points (T, 4, 3), the quaternions (T, 4, 4)
+    turning +z into each link's direction, and their lengths (T, 4), for pivots at (-/+ ``pivot_x``, 0) and link
+    lengths ``l1`` / ``l2`` (mm, one per step). The distal ends are the fingertips of ``CompliantHand._tips``."""
+    q = np.asarray(q, dtype=np.float64)
+    pivot_x, l1, l2 = (np.broadcast_to(np.asarray(v, dtype=np.float64), q.shape[:1]) for v in (pivot_x, l1, l2))
+    # Each link's direction angle phi: the left finger turns about +z, the right about -z (hand/build.py).
+    phi = np.stack([q[:, 0], q[:, 0] + q[:, 1], -q[:, 2], -(q[:, 2] + q[:, 3])], axis=1)
+    lengths = np.stack([l1, l2, l1, l2], axis=1)
+    direction = np.stack([np.sin(phi), -np.cos(phi), np.zeros_like(phi)], axis=-1)
+    starts = np.zeros(q.shape[:1] + (4, 3))
+    starts[:, 0, 0], starts[:, 2, 0] = -pivot_x, pivot_x
+    starts[:, 1] = starts[:, 0] + lengths[:, 0, None] * direction[:, 0]
+    starts[:, 3] = starts[:, 2] + lengths[:, 2, None] * direction[:, 2]
+    return starts, _axis_quaternion(phi), lengths

@@ -20,6 +20,8 @@ from typing import Any
 import pandas as pd
 from pandas.api import types as ptypes
 
+from bench_critic.hand.spec import GEOMETRY_NAMES, POSE_NAMES
+
 # How a rollout ends (evaluation/rollouts.py decides): reached the goal, or the first failure.
 OUTCOMES = ("success", "collision", "drop", "overload", "limit", "missed_goal")
 
@@ -103,22 +105,25 @@ class TableSchema:
         return pd.DataFrame({c.name: pd.Series(dtype=c.dtype) for c in self.columns})
 
     def frame(self, rows: Sequence[Mapping[str, Any] | Sequence[Any]]) -> pd.DataFrame:
-        """The table of ``rows``: dicts with exactly the declared columns as keys, or tuples of values in the
-        declared column order. Columns come in the declared order; no rows give :meth:`empty`. Integer values
-        in a float column become floats; anything else that does not fit raises ``ValueError``."""
+        """The table of ``rows``: dicts with the declared columns as keys (an optional column may be left out: it
+        is then missing, NaN in a float column), or tuples of values in the declared column order. Columns come in
+        the declared order; no rows give :meth:`empty`. Integer values in a float column become floats; anything
+        else that does not fit raises ``ValueError``."""
         if not len(rows):
             return self.empty()
         names = self.names
+        required = {c.name for c in self.columns if not c.optional}
+        absent = {c.name: float("nan") if c.kind == "float" else None for c in self.columns if c.optional}
         for i, row in enumerate(rows):
             if isinstance(row, Mapping):
-                if row.keys() != set(names):
-                    missing = [n for n in names if n not in row]
+                if not required <= row.keys() <= set(names):
+                    missing = [n for n in names if n not in row and n in required]
                     extra = [k for k in row if k not in names]
                     raise ValueError(f"table {self.name!r}, row {i}: missing columns {missing}, unexpected {extra}")
             elif len(row) != len(names):
                 raise ValueError(f"table {self.name!r}, row {i}: {len(row)} values for {len(names)} columns {names}")
-        table = pd.DataFrame([tuple(r[n] for n in names) if isinstance(r, Mapping) else tuple(r) for r in rows],
-                             columns=list(names))
+        table = pd.DataFrame([tuple(r[n] if n in r else absent[n] for n in names) if isinstance(r, Mapping)
+                              else tuple(r) for r in rows], columns=list(names))
         self.check(table, "frame(rows)")
         widen = {c.name: c.dtype for c in self.columns
                  if c.kind == "float" and not ptypes.is_float_dtype(table[c.name].dtype)}
@@ -183,8 +188,28 @@ ROLLOUTS = TableSchema("rollouts", _columns(
 
 PATHS = TableSchema("paths", _columns(
     *_PLAN_IDS, ("kind", "str", PATH_KINDS), ("rollout", "int64"), ("step", "int64"), ("x_mm", "float64"),
-    ("y_mm", "float64"), ("critic", "float64"), ("outcome", "str", ("", *OUTCOMES))))
-"""One row per step of a planned (``kind`` plan, ``rollout`` -1, ``outcome`` "") or rolled-out path."""
+    ("y_mm", "float64"), ("critic", "float64"), ("outcome", "str", ("", *OUTCOMES)),
+    ("load_left_n", "float64", None, True), ("load_right_n", "float64", None, True),
+    ("u_left", "float64", None, True), ("u_right", "float64", None, True), ("actual_mm", "float64", None, True)))
+"""One row per step of a planned (``kind`` plan, ``rollout`` -1, ``outcome`` "") or rolled-out path. ``critic``:
+the yardstick critic's predicted error of the plan's segment the step belongs to (plan rows); ``load_*``: the
+tendon loads, planned (the model's) or measured; ``u_*``: the plan's action at that step (plan rows; NaN at the
+last); ``actual_mm``: on rollout rows, the model's actual error over the plan's segment the step belongs to, from
+the rollout's own state at the segment's start (the yardstick critic's target, Algorithm 1's conventions; NaN
+where the rollout did not run the segment in full or no variant uses the yardstick)."""
+
+HAND_POSES = TableSchema("hand_poses", _columns(
+    *_PLAN_IDS, ("rollout", "int64"), ("step", "int64"),
+    *((name, "float64") for name in (*POSE_NAMES, *GEOMETRY_NAMES))))
+"""One row per step of a rollout that recorded the hand's pose (``planning.detail_rollouts`` of the first
+``planning.detail_plans`` plans of each goal and variant): the pose (``hand.spec.POSE_NAMES``) and, repeated on
+every row, that rollout's geometry (``hand.spec.GEOMETRY_NAMES``), read from the hand while the rollout ran."""
+
+TREE = TableSchema("tree", _columns(
+    *_PLAN_IDS, ("node", "int64"), ("parent", "int64"), ("x_mm", "float64"), ("y_mm", "float64"),
+    ("cost", "float64")))
+"""One row per node of the search tree of a plan with detail (``planning.detail_plans``) from the tree planner:
+its position, its parent (-1 for the root) and its cost-to-come under the variant's cost."""
 
 MODEL_SWEEP = TableSchema("sweep", _columns(
     ("predictor", "str"), ("fraction", "float64"), ("seed", "int64"), ("episodes", "int64"),
