@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
+import signal
 import socket
 import subprocess
 import sys
@@ -54,17 +56,21 @@ def served(recording: Path):
     web, grpc = _free_port(), _free_port()
     cmd = [rerun_executable(), str(recording), "--serve-web", "--web-viewer-port", str(web), "--port", str(grpc),
            "--hide-welcome-screen"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    # Its own process group: the ``rerun`` entry point is a Python wrapper that starts the viewer binary as a child,
+    # and stopping the wrapper alone would leave the server running (and busy).
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     try:
         _wait_for_port(web, 60)
         _wait_for_port(grpc, 60)
         yield f"http://127.0.0.1:{web}/", f"rerun+http://127.0.0.1:{grpc}/proxy"
     finally:
-        proc.terminate()
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGTERM)
         try:
             proc.wait(10)
         except subprocess.TimeoutExpired:
-            proc.kill()
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL)
 
 
 def browser(width: int, height: int):
@@ -78,7 +84,11 @@ def browser(width: int, height: int):
                  "--disable-quic", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
                  "--ignore-gpu-blocklist", f"--window-size={width},{height}"):
         opts.add_argument(flag)
-    return webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
+    driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
+    # A large recording keeps the software renderer busy for seconds per frame: wait for it.
+    driver.set_page_load_timeout(600)
+    driver.set_script_timeout(600)
+    return driver
 
 
 def main(argv: list[str] | None = None) -> int:

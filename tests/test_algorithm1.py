@@ -94,3 +94,30 @@ def test_window_errors_of_one_trajectory_equal_the_slow_reference(quick_data, qu
     assert history[0] == pytest.approx(0.0, abs=1e-5)  # no history before the first step
     with pytest.raises(ValueError, match="runs past"):
         window_errors(quick_model, states, actions, np.array([len(actions) - 2]), np.array([5]), 40)
+
+
+def test_the_self_comparison_convention_is_an_exact_rescaling_by_n(quick_data, quick_model):
+    """Algorithm 1 compares x_j with itself (error 0) in every window of n steps, so its RMSE averages over n + 1
+    states; leaving that zero out multiplies a window's error by exactly sqrt((n + 1) / n) (measured here on the
+    model's real windows: 1.41 at n = 1, 1.05 at n = 10). The convention scales short edges down, it does not
+    reorder windows of one length (README: what it does to the moving-average cost)."""
+    from bench_critic.critics.algorithm1 import _masked_position_rmse
+    from bench_critic.models.evaluate import regular_transitions
+
+    ds, _, _, held_out = quick_data
+    critic = ds.subset(held_out)
+    tr = regular_transitions(critic.subset([int(critic.episode_ids[0])]))
+    states, actions = np.vstack([tr.states, tr.next_states[-1:]]), tr.actions
+    starts, n = np.array([0, 3, 17, 45, 60]), np.array([1, 2, 5, 10, 20])
+    k = np.arange(n.max() + 1)
+    mask = k[None] <= n[:, None]
+    idx = np.where(mask, starts[:, None] + k[None], starts[:, None])
+    acts = np.where(mask[:, 1:, None], actions[np.minimum(idx[:, :-1], len(actions) - 1)], 0.0)
+    pred, truth = quick_model.rollout(states[starts], acts), states[idx]
+    assert np.allclose(pred[:, 0, :2], truth[:, 0, :2])  # the window's first state is compared with itself
+    included = _masked_position_rmse(pred, truth, mask)
+    without_start = mask.copy()
+    without_start[:, 0] = False
+    excluded = _masked_position_rmse(pred, truth, without_start)
+    assert (included > 0).all()
+    np.testing.assert_allclose(excluded / included, np.sqrt((n + 1) / n), rtol=1e-6)

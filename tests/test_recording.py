@@ -16,6 +16,7 @@ from bench_critic.tracking.recording import (
     COMMIT_LIMIT_BYTES,
     TIMELINE,
     RecordingError,
+    blueprint_views,
     outcome_color,
     recording_summary,
     replay_command,
@@ -191,22 +192,7 @@ def _ranges_by_view(path) -> dict[str, tuple[str, list]]:
 
 
 def _views(path) -> dict[str, dict]:
-    """Each view of the file's blueprint by its blueprint entity: class, name, origin and contents query."""
-    store = RrdReader(path).blueprints()[0]
-    views: dict[str, dict] = {}
-
-    def column(component: str) -> dict[str, object]:
-        return {c.entity_path: c.to_record_batch().column(component)[0].as_py()
-                for c in _chunks(path, component, static=False, store=store)}
-
-    classes = column("ViewBlueprint:class_identifier")
-    names = column("ViewBlueprint:display_name")
-    origins = column("ViewBlueprint:space_origin")
-    queries = {e.removesuffix("/ViewContents"): q for e, q in column("ViewContents:query").items()}
-    for view, cls in classes.items():
-        views[view] = {"class": cls[0], "name": (names.get(view) or [None])[0],
-                       "origin": (origins.get(view) or [None])[0], "contents": queries.get(view, [])}
-    return views
+    return {v["entity"]: v for v in blueprint_views(path)}
 
 
 def test_blueprint_has_a_panel_per_variant_the_hand_and_the_series(written):

@@ -49,6 +49,35 @@ def test_a_planning_result_carries_its_recording_or_says_why_not(result, capsys)
         assert code == 1 and f"committed results carry their recording only up to {limit} MB" in captured.err
 
 
+def test_the_committed_horseshoe_recording_has_the_readable_blueprint():
+    """The committed default-profile horseshoe opens on a 2-D panel per variant (each with its own variant's plans),
+    the 3-D hands of the rollouts with detail (those of hand_poses.parquet), the loads and the errors; its entity
+    paths name variant, plan seed and rollout; the hand and the end markers are there; it fits the issue's 20 MB."""
+    from bench_critic.tracking.recording import blueprint_views, recording_summary
+    from bench_critic.tracking.recording_layout import hand_entity, rollout_entity
+    from bench_critic.tracking.tables import read_table
+
+    result = ROOT / "results" / "horseshoe" / "default"
+    plans, poses = read_table(result / "plans"), read_table(result / "hand_poses")
+    variants = list(dict.fromkeys(plans["variant"]))
+    views = blueprint_views(result / "recording.rrd")
+    panels = {v["name"]: v for v in views if v["class"] == "2D"}
+    assert sorted(panels) == sorted(variants) and len(variants) == 7
+    assert all(f"/world/g0/{name}/**" in v["contents"] for name, v in panels.items())
+    assert [v["origin"] for v in views if v["class"] == "3D"] == ["/hand/g0"]
+    assert {"/loads/g0", "/actions/g0", "/errors"} <= {v["origin"] for v in views if v["class"] == "TimeSeries"}
+    summary = recording_summary(result / "recording.rrd")
+    entities = set(summary["entity_paths"])
+    chosen = poses.drop_duplicates(["plan_id", "rollout"])
+    assert summary["hands"] == len(chosen) == len(variants) and summary["hand_steps"] == len(poses)
+    assert all(f"{hand_entity(0, r.variant, r.plan_seed, r.rollout)}/fingers" in entities
+               for r in chosen.itertuples(index=False))
+    rolled = read_table(result / "rollouts")
+    assert summary["rollouts"] == summary["ends"] == len(rolled)
+    assert all(rollout_entity(0, r.variant, r.plan_seed, r.rollout) in entities for r in rolled.itertuples(index=False))
+    assert (result / "recording.rrd").stat().st_size <= COMMIT_LIMIT_BYTES
+
+
 def test_at_least_one_committed_recording_replays():
     assert any((p / "recording.rrd").is_file() for p in PLANNING)
 

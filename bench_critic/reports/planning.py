@@ -266,7 +266,7 @@ def _replay_lines(run_dir: Path) -> list[str]:
                   f"and variant): {named}."]
     else:
         lines += ["", "No rollout recorded the hand's pose (no plan with detail was solved)."]
-    shots = sorted(run_dir.glob("replay_*.png"))
+    shots = sorted(run_dir.glob("replay_*.png"), key=lambda p: (len(p.stem), p.stem))  # step60 before step250
     if shots:
         lines += ["", "The recording in the Rerun web viewer (headless Chromium; `scripts/replay_screenshots.py`):", ""]
         lines += [f"![{shot.stem}]({shot.name})" for shot in shots]

@@ -161,8 +161,8 @@ HAND_SPACING_MM = 200.0
 
 # Line radii and point radii in mm; draw order: higher is drawn on top.
 _LINE_RADIUS = 0.3
-_POINT_RADIUS = 1.2
-_END_RADIUS = 2.4
+_POINT_RADIUS = 0.6
+_END_RADIUS = 1.5
 _DRAW_ORDER = {"workspace": 0.0, "obstacles": 5.0, "tree": 7.0, "goal": 10.0, "full": 15.0, "plan": 20.0,
                "point": 30.0, "end": 35.0}
 
@@ -685,6 +685,32 @@ def recording_summary(path: str | Path) -> dict[str, Any]:
         "hand_steps": fingers // 4,
         "blueprints": blueprints,
     }
+
+
+def blueprint_views(path: str | Path) -> list[dict[str, Any]]:
+    """The views of the recording's (first) blueprint, each as ``{"entity": its blueprint entity, "class": "2D",
+    "3D", "TimeSeries" or "TextDocument", "name", "origin", "contents": its contents query (a list of entity path
+    expressions)}``; :class:`RecordingError` naming the file when it holds no blueprint."""
+    path = Path(path)
+    try:
+        reader = RrdReader(path)
+        stores = reader.blueprints()
+        if not stores:
+            raise ValueError("no blueprint in it")
+
+        def column(component: str) -> dict[str, Any]:
+            return {c.entity_path: c.to_record_batch().column(component)[0].as_py()
+                    for c in reader.stream(store=stores[0]).filter(is_static=False, components=component)}
+
+        classes = column("ViewBlueprint:class_identifier")
+        names = column("ViewBlueprint:display_name")
+        origins = column("ViewBlueprint:space_origin")
+        queries = {e.removesuffix("/ViewContents"): q for e, q in column("ViewContents:query").items()}
+    except Exception as e:  # the reader raises RuntimeError / ValueError with its own wording
+        raise RecordingError(f"could not read the blueprint of Rerun recording {path}: {e}") from e
+    return [{"entity": view, "class": cls[0], "name": (names.get(view) or [None])[0],
+             "origin": (origins.get(view) or [None])[0], "contents": list(queries.get(view) or [])}
+            for view, cls in sorted(classes.items())]
 
 
 def _instances(reader: RrdReader, is_static: bool, component: str, entity: re.Pattern[str] | None = None) -> int:
