@@ -1,8 +1,10 @@
 """A run's Rerun recording (``recording.rrd``): written from the stored tables, read back for tests and summaries.
 
-This module and its sibling :mod:`bench_critic.tracking.recording_layout` (entity paths, shapes, the hand's
-kinematics) are the only ones in the project that import :mod:`rerun` (rerun-sdk 0.41.0; an ``.rrd`` is only
-readable by the release that wrote it). Everything is logged to a dedicated :class:`rerun.RecordingStream` (never the
+This module and its siblings ``recording_layout`` (entity paths, shapes, the hand's kinematics),
+``recording_style`` (colours, radii, the legend), ``recording_blueprint`` (the default blueprint),
+``recording_hand`` (the 3-D hand and the series) and ``recording_read`` (reading a file back) are the only ones in
+the project that import :mod:`rerun` (rerun-sdk 0.41.0; an ``.rrd`` is only readable by the release that wrote
+it). Everything is logged to a dedicated :class:`rerun.RecordingStream` (never the
 global one) whose only sink is a file, so parallel writers and tests never share state and no viewer is spawned.
 
 Entity layout (positions in millimetres in the plane of the fingers, x right, y up, exactly as in the tables)::
@@ -80,11 +82,6 @@ footer that only a completed write leaves.
 from __future__ import annotations
 
 import json
-import math
-import re
-import shutil
-import sys
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -92,17 +89,16 @@ import numpy as np
 import pandas as pd
 import rerun as rr
 import rerun.blueprint as rrb
-from rerun.chunk import RrdReader
 from rerun.error_utils import catch_and_log_exceptions
 
 from bench_critic.tracking.atomic import atomic_write
+from bench_critic.tracking.recording_blueprint import TRAIL_TIME_RANGE, default_blueprint, hand_grid, hand_offset
+from bench_critic.tracking.recording_hand import _column, _log_hand, _series
 from bench_critic.tracking.recording_layout import (
     STRIP_MAX_POINTS,
     circle_loop,
     ends_entity,
-    finger_capsules,
     goal_entity,
-    hand_entity,
     lines_entity,
     obstacle_loops,
     occupied_cell_centres,
@@ -111,199 +107,48 @@ from bench_critic.tracking.recording_layout import (
     series_root,
     thinned,
     tree_entity,
-    variant_root,
     xy_pairs,
+)
+from bench_critic.tracking.recording_read import (
+    RecordingError,
+    blueprint_views,
+    recording_summary,
+    replay_command,
+    rerun_executable,
+)
+from bench_critic.tracking.recording_style import (
+    _DRAW_ORDER,
+    _END_RADIUS,
+    _LINE_RADIUS,
+    _POINT_RADIUS,
+    COMMIT_LIMIT_BYTES,
+    FULL_ROLLOUT_ALPHA,
+    GOAL_COLOR,
+    ITERATION_TIMELINE,
+    LEGEND,
+    OBSTACLE_COLOR,
+    OUTCOME_COLORS,
+    PLAN_COLOR,
+    START_COLOR,
+    SUCCESS_COLOR,
+    TIMELINE,
+    TREE_ALPHA,
+    VARIANT_COLORS,
+    WORKSPACE_COLOR,
+    Color,
+    _faded,
+    _shade,
+    _viridis,
+    outcome_color,
+    variant_color,
 )
 from bench_critic.tracking.schemas import HAND_POSES, PATHS, PLANS, TREE
 
-TIMELINE = "step"
-"""The sequence timeline that plans, rollouts, the hand and the series along a plan are logged on."""
-
-ITERATION_TIMELINE = "iteration"
-"""The sequence timeline of the planner's best cost (node expansions)."""
-
-COMMIT_LIMIT_BYTES = 20 * 2**20
-"""A planning result commits its recording when it is at most this big (bytes)."""
-
-TRAIL_TIME_RANGE = rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
-                                        end=rrb.TimeRangeBoundary.cursor_relative())
-"""The 2-D views' visible time range: everything on ``step`` up to the cursor, so the points so far are the trail."""
-
-Color = tuple[int, int, int] | tuple[int, int, int, int]
-
-WORKSPACE_COLOR: Color = (255, 240, 170)
-OBSTACLE_COLOR: Color = (128, 128, 128)
-GOAL_COLOR: Color = (230, 0, 230)
-SUCCESS_COLOR: Color = (240, 150, 240)
-START_COLOR: Color = (0, 160, 0)
-PLAN_COLOR: Color = (0, 0, 0)
-UNKNOWN_OUTCOME_COLOR: Color = (90, 90, 90)
-OUTCOME_COLORS: dict[str, Color] = {
-    "success": (30, 100, 255),
-    "collision": (220, 30, 30),
-    "drop": (255, 140, 0),
-    "overload": (255, 140, 0),
-    "limit": (255, 140, 0),
-    "missed_goal": (140, 50, 200),
-}
-VARIANT_COLORS: tuple[Color, ...] = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
-                                     (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))
-"""Colours of the variants' series (matplotlib's tab10), in the order the plans table lists the variants."""
-FINGER_COLOR: Color = (110, 130, 160)
-PALM_COLOR: Color = (170, 170, 170)
-OBJECT_COLOR: Color = (230, 160, 60)
-FULL_ROLLOUT_ALPHA = 90
-"""Opacity (0-255) of a rollout's static full line, so the points on the ``step`` timeline stand out."""
-TREE_ALPHA = 110
-"""Opacity of the planner's tree, drawn under the paths."""
-HAND_SPACING_MM = 200.0
-"""The 3-D hands of a goal stand in a grid, this far apart along x (and 1.2 times as far along y)."""
-
-# Line radii and point radii in mm; draw order: higher is drawn on top.
-_LINE_RADIUS = 0.3
-_POINT_RADIUS = 0.6
-_END_RADIUS = 1.5
-_DRAW_ORDER = {"workspace": 0.0, "obstacles": 5.0, "tree": 7.0, "goal": 10.0, "full": 15.0, "plan": 20.0,
-               "point": 30.0, "end": 35.0}
-
-_LINES_RE = re.compile(r"^/world/.*/lines$")
-_PLAN_RE = re.compile(r"/plan$")
-_FINGERS_RE = re.compile(r"^/hand/.*/fingers$")
-_ENDS_RE = re.compile(r"/ends$")
-_PATH_POINTS_RE = re.compile(r"^/world/.*/(plan|rollout\d+)$")
-
-LEGEND = """\
-# bench-critic recording
-
-Positions in mm in the plane of the fingers (x right, y up); scrub the `step` timeline.
-
-* one 2-D panel per variant: **black** line, the planned path (dots: the planned positions up to `step`);
-  rollouts (dots: the object's positions up to `step`; faded line: the whole rollout) coloured by outcome:
-  **blue** success, **red** collision, **orange** drop / overload / limit, **purple** missed goal; the large
-  dot at a rollout's last step says what ended it (hover for its name); the faint coloured web is the planner's
-  tree of the plans with detail (its cost-to-come, dark = low)
-* **grey**: obstacles; **pale yellow**: occupied workspace cells; **magenta**: goal and success circles;
-  **green**: start
-* `hand`: the hand itself (fingers, palm or pad, the object with a radius marking its rotation) of the rollouts
-  with a recorded pose, posed at each step from the joint angles and object pose measured during the rollout
-* `loads`: tendon loads (N), planned by the model (`planned`) and measured (`rollout k`); `actions`: the plan's
-  normalized actuator velocities; `errors`: the critic's predicted error of each step's segment against the
-  model's actual error over it from where the rollouts really were (mean over rollouts), mm
-* `planner` tab: the best cost at each improvement, on the `iteration` timeline (select it in the time panel)
-"""
-
-
-class RecordingError(RuntimeError):
-    """A recording could not be read back (missing, truncated, or not an RRD file)."""
-
-
-# ---------------------------------------------------------------------------------------------------------------------
-# Colours
-
-
-def outcome_color(outcome: str) -> Color:
-    """The colour a rollout with ``outcome`` is drawn in."""
-    return OUTCOME_COLORS.get(outcome, UNKNOWN_OUTCOME_COLOR)
-
-
-def variant_color(index: int) -> Color:
-    """The colour of the ``index``-th variant's series."""
-    return VARIANT_COLORS[index % len(VARIANT_COLORS)]
-
-
-def _faded(color: Color, alpha: int) -> tuple[int, int, int, int]:
-    return (color[0], color[1], color[2], alpha)
-
-
-def _shade(color: Color, factor: float) -> tuple[int, int, int]:
-    """``color`` darkened (factor < 1) or lightened (factor > 1)."""
-    if factor <= 1.0:
-        return tuple(int(round(c * factor)) for c in color[:3])  # type: ignore[return-value]
-    return tuple(int(round(c + (255 - c) * (factor - 1.0))) for c in color[:3])  # type: ignore[return-value]
-
-
-def _viridis(values: np.ndarray) -> np.ndarray:
-    """RGB (n, 3) uint8 of ``values`` ranked within themselves (so one long branch does not wash the rest out)."""
-    from matplotlib import colormaps
-
-    if len(values) == 0:
-        return np.zeros((0, 3), dtype=np.uint8)
-    finite = np.where(np.isfinite(values), values, np.nanmax(values, initial=0.0))
-    ranks = pd.Series(finite).rank(pct=True).to_numpy()
-    return (colormaps["viridis"](ranks)[:, :3] * 255).astype(np.uint8)
-
-
-# ---------------------------------------------------------------------------------------------------------------------
-# Blueprint
-
-
-def _spatial_view(contents: Any, name: str) -> rrb.Spatial2DView:
-    """A 2-D view of ``/world`` that shows the ``step`` timeline up to the cursor (the trails) and gives per-step
-    points their radius and draw order."""
-    return rrb.Spatial2DView(origin="/world", contents=contents, name=name, time_ranges=TRAIL_TIME_RANGE,
-                             defaults=[rr.Points2D.from_fields(radii=_POINT_RADIUS, draw_order=_DRAW_ORDER["point"])])
-
-
-_PROBLEM_PARTS = ("workspace", "obstacles", "goal", "success", "start")
-
-
-def hand_grid(n_hands: int) -> tuple[int, int]:
-    """The 3-D hands of a goal stand in a grid of (columns, rows), as square as it gets."""
-    cols = max(1, math.ceil(math.sqrt(n_hands)))
-    return cols, max(1, math.ceil(n_hands / cols))
-
-
-def hand_offset(i: int, n_hands: int) -> tuple[float, float]:
-    """Where the ``i``-th of ``n_hands`` hands stands (mm): row by row, :data:`HAND_SPACING_MM` apart."""
-    cols, _ = hand_grid(n_hands)
-    return (i % cols) * HAND_SPACING_MM, -(i // cols) * HAND_SPACING_MM * 1.2
-
-
-def _hand_eye(n_hands: int) -> rrb.EyeControls3D:
-    """A camera in front of the grid of hands, a little above and to the side, so the cylinders read as 3-D."""
-    cols, rows = hand_grid(n_hands)
-    cx, cy = (cols - 1) * HAND_SPACING_MM / 2.0, -80.0 - (rows - 1) * HAND_SPACING_MM * 0.6
-    return rrb.EyeControls3D(position=[cx + 60.0, cy + 40.0, 150.0 + 300.0 * max(cols, rows)],
-                             look_target=[cx, cy, 0.0], eye_up=[0.0, 1.0, 0.0])
-
-
-def _goal_tab(goal: int, variants: Sequence[str], featured: Sequence[tuple[str, int]], n_hands: int) -> rrb.Container:
-    root = goal_entity(goal)
-    shared = [f"{root}/{part}" for part in _PROBLEM_PARTS]
-    panels = [_spatial_view([*shared, f"{variant_root(goal, v)}/**"], name=v) for v in variants]
-    if not panels:
-        panels = [_spatial_view(f"{root}/**", name=f"goal {goal}")]
-    grid = rrb.Grid(*panels, grid_columns=min(4, len(panels)), name=f"goal {goal}: one panel per variant")
-    errors = [f"{series_root('errors', goal, v, s)}/**" for v, s in featured] or ["/errors/__none__"]
-    bottom = rrb.Horizontal(
-        rrb.Spatial3DView(origin=f"/hand/g{goal}", name="hand (3-D): rollouts with detail",
-                          eye_controls=_hand_eye(n_hands), line_grid=rrb.LineGrid3D(visible=False)),
-        rrb.Vertical(rrb.TimeSeriesView(origin=f"/loads/g{goal}", name="tendon loads (N): planned and measured"),
-                     rrb.TimeSeriesView(origin=f"/actions/g{goal}", name="plan actions (u_left, u_right)")),
-        rrb.TimeSeriesView(origin="/errors", contents=errors, name="error (mm): critic's prediction vs actual"),
-        rrb.TextDocumentView(origin="/legend", name="legend"),
-        column_shares=[3, 3, 3, 2],
-    )
-    return rrb.Vertical(grid, bottom, row_shares=[3, 2], name=f"goal {goal}")
-
-
-def default_blueprint(goals: Sequence[int], variants: Sequence[str] = (),
-                      featured: dict[int, list[tuple[str, int]]] | None = None,
-                      hands: dict[int, int] | None = None) -> rrb.Blueprint:
-    """The layout the viewer opens on: per goal a tab with a 2-D view per variant, the 3-D hand, the loads,
-    actions and errors of the plans with detail (``featured[goal]``: (variant, plan seed) pairs; ``hands[goal]``:
-    how many hands stand in its 3-D view) and the legend; a last tab with the planner's best cost."""
-    featured, hands = featured or {}, hands or {}
-    tabs = [_goal_tab(int(g), variants, featured.get(int(g), []), hands.get(int(g), 0)) for g in goals]
-    if not tabs:
-        tabs = [_spatial_view("/world/**", name="world")]
-    planner = [f"{series_root('planner', g, v, s)}" for g in goals for v, s in featured.get(int(g), [])]
-    tabs.append(rrb.Vertical(
-        rrb.TimeSeriesView(origin="/planner", contents=planner or ["/planner/**"],
-                           name="best cost at each improvement (select the `iteration` timeline)"),
-        rrb.TextDocumentView(origin="/legend", name="legend"), row_shares=[3, 1], name="planner"))
-    return rrb.Blueprint(rrb.Tabs(*tabs, name="bench-critic"), rrb.TimePanel(timeline=TIMELINE, play_state="paused"),
-                         collapse_panels=False)
+__all__ = [  # the recording's public names, wherever in its modules they live
+    "COMMIT_LIMIT_BYTES", "ITERATION_TIMELINE", "OUTCOME_COLORS", "TIMELINE", "TRAIL_TIME_RANGE", "VARIANT_COLORS",
+    "Color", "RecordingError", "blueprint_views", "default_blueprint", "featured_plans", "hand_grid", "hand_offset",
+    "outcome_color", "recording_summary", "replay_command", "rerun_executable", "variant_color", "write_recording",
+]
 
 
 # ---------------------------------------------------------------------------------------------------------------------
@@ -343,25 +188,6 @@ def _positions(rows: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
     xy = rows[["x_mm", "y_mm"]].to_numpy(dtype=np.float64)
     keep = np.isfinite(xy).all(axis=1)
     return rows["step"].to_numpy(dtype=np.int64)[keep], xy[keep]
-
-
-def _series(rec: rr.RecordingStream, entity: str, steps: np.ndarray, values: np.ndarray, names: Sequence[str],
-            colors: Sequence[Color], timeline: str = TIMELINE) -> None:
-    """Time series at ``entity``: ``values`` (n, m) at ``steps``, m named lines; steps where any is NaN are left out."""
-    values = np.asarray(values, dtype=np.float64).reshape(len(steps), -1)
-    ok = np.isfinite(values).all(axis=1)
-    if not ok.any():
-        return
-    rec.log(entity, rr.SeriesLines(names=list(names), colors=[c[:3] for c in colors]), static=True, strict=True)
-    m = values.shape[1]
-    rec.send_columns(entity, indexes=[rr.TimeColumn(timeline, sequence=np.asarray(steps, np.int64)[ok])],
-                     columns=rr.Scalars.columns(scalars=values[ok].reshape(-1)).partition(np.full(int(ok.sum()), m)),
-                     strict=True)
-
-
-def _column(rows: pd.DataFrame, name: str) -> np.ndarray:
-    """A float column of ``rows``, NaN where the table predates it."""
-    return rows[name].to_numpy(dtype=np.float64) if name in rows else np.full(len(rows), np.nan)
 
 
 def _log_plan(rec: rr.RecordingStream, plan: Any, rows: pd.DataFrame, rollouts: pd.DataFrame, color: Color,
@@ -467,70 +293,6 @@ def _log_tree(rec: rr.RecordingStream, plan: Any, nodes: pd.DataFrame) -> None:
     rec.log(tree_entity(int(plan.goal), str(plan.variant), int(plan.plan_seed)),
             rr.LineStrips2D(strips, radii=_LINE_RADIUS / 3, colors=colors, draw_order=_DRAW_ORDER["tree"]),
             static=True, strict=True)
-
-
-# ---------------------------------------------------------------------------------------------------------------------
-# Writing: the hand in 3-D
-
-
-def _log_hand(rec: rr.RecordingStream, plan: Any, k: int, poses: pd.DataFrame, outcome: str,
-              offset_mm: tuple[float, float], load_rows: pd.DataFrame, color: Color) -> None:
-    """One rollout's hand, posed at each step from its recorded joint angles and object pose, and its loads."""
-    goal, variant, seed = int(plan.goal), str(plan.variant), int(plan.plan_seed)
-    poses = poses.sort_values("step", kind="stable")
-    g = poses.iloc[0]
-    steps = poses["step"].to_numpy(np.int64)
-    root = hand_entity(goal, variant, seed, k)
-    rec.log(root, rr.Transform3D(translation=[offset_mm[0], offset_mm[1], 0.0]), static=True, strict=True)
-    px, r_link = float(g.pivot_x_mm), float(g.link_radius_mm)
-    rec.log(f"{root}/label", rr.Points3D([[0.0, -185.0, 0.0]], radii=0.1, labels=f"{variant}\ns{seed} r{k}: {outcome}",
-                                         show_labels=True, colors=color[:3]), static=True, strict=True)
-    depth = float(g.object_length_mm)
-    # The palm between the pivots (and, on a rigid palm, down to its face).
-    rec.log(f"{root}/palm/base", rr.Boxes3D(centers=[[0.0, 8.0, 0.0]], half_sizes=[[px + r_link, 8.0, depth / 2]],
-                                            colors=PALM_COLOR, fill_mode="solid"), static=True, strict=True)
-    if float(g.palm_pad) > 0.5:
-        pad = float(g.pad_face_mm) + float(g.pad_radius_mm) + poses["pad_mm"].to_numpy(np.float64)
-        rec.log(f"{root}/palm/pad", rr.Cylinders3D.from_fields(lengths=[depth], radii=[float(g.pad_radius_mm)],
-                                                               colors=[PALM_COLOR], fill_mode="solid"),
-                static=True, strict=True)
-        rec.send_columns(f"{root}/palm/pad", indexes=[rr.TimeColumn(TIMELINE, sequence=steps)],
-                         columns=rr.Cylinders3D.columns(centers=np.stack([np.zeros_like(pad), pad, np.zeros_like(pad)],
-                                                                         axis=1)), strict=True)
-    else:
-        face, half_w = float(g.palm_face_mm), float(g.palm_half_width_mm)
-        rec.log(f"{root}/palm/face", rr.Boxes3D(centers=[[0.0, face / 2, 0.0]], half_sizes=[[half_w, -face / 2, 20.0]],
-                                                colors=PALM_COLOR, fill_mode="solid"), static=True, strict=True)
-    q = poses[["q_left_proximal", "q_left_distal", "q_right_proximal", "q_right_distal"]].to_numpy(np.float64)
-    starts, quats, lengths = finger_capsules(q, px, float(g.proximal_length_mm), float(g.distal_length_mm))
-    rec.log(f"{root}/fingers", rr.Capsules3D.from_fields(lengths=lengths[0], radii=np.full(4, r_link),
-                                                         colors=[FINGER_COLOR] * 4, fill_mode="solid"),
-            static=True, strict=True)
-    n = len(steps)
-    rec.send_columns(f"{root}/fingers", indexes=[rr.TimeColumn(TIMELINE, sequence=steps)],
-                     columns=rr.Capsules3D.columns(translations=starts.reshape(-1, 3),
-                                                   quaternions=quats.reshape(-1, 4)).partition(np.full(n, 4)),
-                     strict=True)
-    obj = poses[["object_x_mm", "object_y_mm"]].to_numpy(np.float64)
-    centers = np.concatenate([obj, np.zeros((n, 1))], axis=1)
-    radius = float(g.object_radius_mm)
-    rec.log(f"{root}/object", rr.Cylinders3D.from_fields(lengths=[depth], radii=[radius], colors=[OBJECT_COLOR],
-                                                         fill_mode="solid"), static=True, strict=True)
-    rec.send_columns(f"{root}/object", indexes=[rr.TimeColumn(TIMELINE, sequence=steps)],
-                     columns=rr.Cylinders3D.columns(centers=centers), strict=True)
-    angle = poses["object_angle_rad"].to_numpy(np.float64)
-    rim = centers + np.stack([radius * np.cos(angle), radius * np.sin(angle), np.full(n, depth / 2 + 0.5)], axis=1)
-    face = centers + np.array([0.0, 0.0, depth / 2 + 0.5])
-    rec.log(f"{root}/object/mark", rr.LineStrips3D.from_fields(radii=[1.0], colors=[(60, 40, 20)]), static=True,
-            strict=True)
-    rec.send_columns(f"{root}/object/mark", indexes=[rr.TimeColumn(TIMELINE, sequence=steps)],
-                     columns=rr.LineStrips3D.columns(strips=list(np.stack([face, rim], axis=1))), strict=True)
-    if len(load_rows):
-        load_rows = load_rows.sort_values("step", kind="stable")
-        loads = np.stack([_column(load_rows, "load_left_n"), _column(load_rows, "load_right_n")], axis=1)
-        name = f"{variant} s{seed} rollout {k}"
-        _series(rec, f"{series_root('loads', goal, variant, seed)}/rollout{k}", load_rows["step"].to_numpy(np.int64),
-                loads, [f"{name} left", f"{name} right"], [_shade(color, 0.6), _shade(color, 0.85)])
 
 
 # ---------------------------------------------------------------------------------------------------------------------
@@ -644,94 +406,3 @@ def write_recording(path: str | Path, problems: list[dict[str, Any]], plans: pd.
             rec.disconnect()  # writes the footer and closes the file, also on failure (the file is then removed)
 
     return atomic_write(path, write)
-
-
-# ---------------------------------------------------------------------------------------------------------------------
-# Reading back
-
-
-def recording_summary(path: str | Path) -> dict[str, Any]:
-    """Read a recording back with the SDK's reader.
-
-    Returns ``{"entity_paths": sorted entity paths as Rerun writes them ("/world/g0/..."), "rollouts": the number of
-    rollouts drawn (lines on the ``.../lines`` entities), "plans": the number of distinct ``.../plan`` entities,
-    "step_points": the number of 2-D positions of plans and rollouts logged on the ``step`` timeline, "ends": the
-    number of end markers, "hands": the number of 3-D hands, "hand_steps": the poses logged for them (finger sets on
-    the ``step`` timeline), "blueprints": the number of blueprint stores in the file}``. Raises
-    :class:`RecordingError` naming the file when it cannot be read (missing, truncated, no footer, no recording in
-    it).
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise RecordingError(f"no Rerun recording at {path}")
-    try:
-        reader = RrdReader(path)
-        blueprints = len(reader.blueprints())
-        entities = reader.store().schema().entity_paths()
-        strips = _instances(reader, is_static=True, component="LineStrips2D:strips", entity=_LINES_RE)
-        points = _instances(reader, is_static=False, component="Points2D:positions", entity=_PATH_POINTS_RE)
-        ends = _instances(reader, is_static=False, component="Points2D:positions", entity=_ENDS_RE)
-        fingers = _instances(reader, is_static=False, component="Capsules3D:translations", entity=_FINGERS_RE)
-    except Exception as e:  # the reader raises RuntimeError / ValueError with its own wording
-        raise RecordingError(f"could not read Rerun recording {path}: {e}") from e
-    entities = sorted(set(entities))
-    return {
-        "entity_paths": entities,
-        "rollouts": strips,
-        "plans": sum(1 for e in entities if _PLAN_RE.search(e)),
-        "step_points": points,
-        "ends": ends,
-        "hands": sum(1 for e in entities if _FINGERS_RE.search(e)),
-        "hand_steps": fingers // 4,
-        "blueprints": blueprints,
-    }
-
-
-def blueprint_views(path: str | Path) -> list[dict[str, Any]]:
-    """The views of the recording's (first) blueprint, each as ``{"entity": its blueprint entity, "class": "2D",
-    "3D", "TimeSeries" or "TextDocument", "name", "origin", "contents": its contents query (a list of entity path
-    expressions)}``; :class:`RecordingError` naming the file when it holds no blueprint."""
-    path = Path(path)
-    try:
-        reader = RrdReader(path)
-        stores = reader.blueprints()
-        if not stores:
-            raise ValueError("no blueprint in it")
-
-        def column(component: str) -> dict[str, Any]:
-            return {c.entity_path: c.to_record_batch().column(component)[0].as_py()
-                    for c in reader.stream(store=stores[0]).filter(is_static=False, components=component)}
-
-        classes = column("ViewBlueprint:class_identifier")
-        names = column("ViewBlueprint:display_name")
-        origins = column("ViewBlueprint:space_origin")
-        queries = {e.removesuffix("/ViewContents"): q for e, q in column("ViewContents:query").items()}
-    except Exception as e:  # the reader raises RuntimeError / ValueError with its own wording
-        raise RecordingError(f"could not read the blueprint of Rerun recording {path}: {e}") from e
-    return [{"entity": view, "class": cls[0], "name": (names.get(view) or [None])[0],
-             "origin": (origins.get(view) or [None])[0], "contents": list(queries.get(view) or [])}
-            for view, cls in sorted(classes.items())]
-
-
-def _instances(reader: RrdReader, is_static: bool, component: str, entity: re.Pattern[str] | None = None) -> int:
-    """How many instances of ``component`` the recording's static or temporal chunks hold (on entities matching
-    ``entity``); a static chunk holds its entity's one value."""
-    total = 0
-    for chunk in reader.stream().filter(is_static=is_static, components=component):
-        if entity is None or entity.search(chunk.entity_path):
-            column = chunk.to_record_batch().column(component)
-            total += int(np.asarray(column.value_lengths().fill_null(0)).sum())
-    return total
-
-
-def rerun_executable() -> str:
-    """The ``rerun`` CLI of this environment (the same release as the SDK), else ``rerun`` on ``PATH``."""
-    beside = Path(sys.executable).parent / "rerun"
-    if beside.is_file():
-        return str(beside)
-    return shutil.which("rerun") or "rerun"
-
-
-def replay_command(path: str | Path) -> list[str]:
-    """The command that opens the recording in the Rerun viewer."""
-    return [rerun_executable(), str(path)]
