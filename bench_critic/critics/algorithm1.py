@@ -69,14 +69,19 @@ class CriticSamples:
 
     def target(self, kind: str) -> np.ndarray:
         """The error a critic is fitted to and scored against: one of :data:`TARGETS`."""
-        if kind == "future":
-            return self.error_future
-        if kind == "future+history":
-            return self.error_future + self.error_history
-        raise ValueError(f"unknown critic target {kind!r}; expected one of {', '.join(TARGETS)}")
+        return target_error(kind, self.error_future, self.error_history)
 
     def subset(self, idx) -> CriticSamples:
         return CriticSamples(**{k: v[idx] for k, v in self.__dict__.items()})
+
+
+def target_error(kind: str, future: np.ndarray, history: np.ndarray) -> np.ndarray:
+    """A critic target (one of :data:`TARGETS`) from a window's future and history errors."""
+    if kind == "future":
+        return future
+    if kind == "future+history":
+        return future + history
+    raise ValueError(f"unknown critic target {kind!r}; expected one of {', '.join(TARGETS)}")
 
 
 def make_queries(states, actions, steps, history=None) -> np.ndarray:

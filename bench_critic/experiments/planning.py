@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench_critic.critics.algorithm1 import window_errors
+from bench_critic.critics.algorithm1 import target_error, window_errors
 from bench_critic.critics.registry import make_critic
 from bench_critic.critics.setup import CriticSetup, critic_context, prepare
 from bench_critic.data.episodes import STATE_NAMES
@@ -171,13 +171,13 @@ def executed_segments(plan: Plan, states: np.ndarray, model, n_h: int) -> tuple[
     return done, future, history
 
 
-def executed_edges(plan: Plan, rollout, model, critics: dict, n_h: int, ids: dict) -> list[dict]:
+def executed_edges(plan: Plan, rollout, executed: tuple[np.ndarray, np.ndarray, np.ndarray], critics: dict, n_h: int,
+                   ids: dict) -> list[dict]:
     """Each segment a rollout executed in full, as a tree edge the hand actually ran: the model's actual
-    (future, history) errors over it from the rollout's own state (Algorithm 1's conventions), and each critic's
-    prediction for it from that state and from the planned state (what the planner asked)."""
-    if not critics:
-        return []
-    done, future, history = executed_segments(plan, rollout.states, model, n_h)
+    (future, history) errors over it from the rollout's own state (``executed``: :func:`executed_segments` of that
+    rollout), and each critic's prediction for it from that state and from the planned state (what the planner
+    asked)."""
+    done, future, history = executed
     if not len(done):
         return []
     starts, durations = segment_starts(plan), plan.segment_durations
@@ -186,7 +186,7 @@ def executed_edges(plan: Plan, rollout, model, critics: dict, n_h: int, ids: dic
         cost = CriticEdges(None, critic, n_h)
         real = segment_scores(plan, cost, rollout.states[starts[done]], done)
         planned = segment_scores(plan, cost, None, done)
-        actual = future + history if critic.target == "future+history" else future
+        actual = target_error(critic.target, future, history)
         rows += [{**ids, "rollout": rollout.index, "segment": int(j), "steps": int(durations[j]), "critic": name,
                   "target": critic.target, "actual_mm": float(a), "predicted_real_mm": float(r),
                   "predicted_planned_mm": float(q), "error_future_mm": float(f), "error_history_mm": float(h)}
@@ -194,15 +194,16 @@ def executed_edges(plan: Plan, rollout, model, critics: dict, n_h: int, ids: dic
     return rows
 
 
-def step_actuals(plan: Plan, states: np.ndarray, model, critic, n_h: int) -> np.ndarray:
-    """Per step of a rollout (``states``, T'+1 of them), the model's actual error over the plan's segment that
-    step's action belongs to, as ``critic`` defines its target; NaN where the segment was not run in full (and at
-    the last state, which starts no action) -- the yardstick's ``critic`` column of the plan rows, measured."""
-    out = np.full(len(states), np.nan)
-    done, future, history = executed_segments(plan, states, model, n_h)
-    actual = future + history if critic.target == "future+history" else future
+def step_actuals(plan: Plan, n_states: int, executed: tuple[np.ndarray, np.ndarray, np.ndarray],
+                 target: str) -> np.ndarray:
+    """Per state of a rollout (``n_states`` of them; ``executed``: its :func:`executed_segments`), the model's
+    actual error over the plan's segment that step's action belongs to, as the critic ``target`` defines it; NaN
+    where the segment was not run in full (and at the last state, which starts no action) -- the yardstick's
+    ``critic`` column of the plan rows, measured."""
+    out = np.full(n_states, np.nan)
+    done, future, history = executed
     starts, durations = segment_starts(plan), plan.segment_durations
-    for j, a in zip(done, actual, strict=True):
+    for j, a in zip(done, target_error(target, future, history), strict=True):
         out[starts[j]:starts[j] + durations[j]] = a
     return out
 
@@ -270,11 +271,15 @@ def run_cell(cell: Cell) -> dict[str, list[dict]]:
     if plan.solved:
         for r in roll_out(sc.hand, sc.seed, plan.actions, plan.states, problem, cfg.rollouts,
                           (cell.goal, cell.seed), poses=cfg.detail_rollouts if detail else 0):
-            edges += executed_edges(plan, r, setup.critics.model, scoring, n_h, ids)
+            # The model's errors over the segments the rollout ran: once, for the edges table and the paths.
+            executed = (executed_segments(plan, r.states, setup.critics.model, n_h)
+                        if scoring or yardstick is not None else None)
+            if scoring:
+                edges += executed_edges(plan, r, executed, scoring, n_h, ids)
             rollouts.append({**ids, "rollout": r.index, "success": r.success, "outcome": r.outcome,
                              "rmse_mm": r.rmse_mm, "final_distance_mm": r.final_distance_mm,
                              "steps_executed": len(r.positions) - 1})
-            actual = (step_actuals(plan, r.states, setup.critics.model, yardstick, n_h) if yardstick is not None
+            actual = (step_actuals(plan, len(r.states), executed, yardstick.target) if yardstick is not None
                       else np.full(len(r.states), nan))
             paths += [{**ids, "kind": "rollout", "rollout": r.index, "step": t, "x_mm": float(x), "y_mm": float(y),
                        "critic": nan, "outcome": r.outcome,
@@ -287,9 +292,9 @@ def run_cell(cell: Cell) -> dict[str, list[dict]]:
                           for t, pose in enumerate(r.poses)]
     tree = []
     if detail and plan.tree is not None:
-        t_ = plan.tree
-        tree = [{**ids, "node": i, "parent": int(t_.parent[i]), "x_mm": float(t_.xy[i, 0]), "y_mm": float(t_.xy[i, 1]),
-                 "cost": float(t_.cost[i])} for i in range(len(t_.parent))]
+        nodes = plan.tree
+        tree = [{**ids, "node": i, "parent": int(parent), "x_mm": float(x), "y_mm": float(y), "cost": float(c)}
+                for i, (parent, (x, y), c) in enumerate(zip(nodes.parent, nodes.xy, nodes.cost, strict=True))]
     scores = []
     for name, critic in scoring.items() if plan.solved else ():
         values = segment_scores(plan, CriticEdges(None, critic, n_h))

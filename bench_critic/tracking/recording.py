@@ -330,11 +330,16 @@ def featured_plans(plans: pd.DataFrame, hand_poses: pd.DataFrame, tree: pd.DataF
     return set(solved.sort_values("plan_seed", kind="stable").groupby(["goal", "variant"])["plan_id"].first())
 
 
+def _hands_per_goal(hand_poses: pd.DataFrame) -> dict[int, int]:
+    """How many rollouts with a recorded pose (3-D hands) each goal has."""
+    counts = hand_poses.drop_duplicates(["plan_id", "rollout"]).groupby("goal").size()
+    return {int(g): int(n) for g, n in counts.items()}
+
+
 def _log_all(rec: rr.RecordingStream, problems: list[dict[str, Any]], plans: pd.DataFrame, paths: pd.DataFrame,
-             hand_poses: pd.DataFrame, tree: pd.DataFrame) -> None:
+             hand_poses: pd.DataFrame, tree: pd.DataFrame, featured: set[str], n_hands: dict[int, int]) -> None:
     variants = list(dict.fromkeys(plans["variant"]))
     colors = {v: variant_color(i) for i, v in enumerate(variants)}
-    featured = featured_plans(plans, hand_poses, tree)
     rec.log("/legend", rr.TextDocument(LEGEND, media_type=rr.MediaType.MARKDOWN), static=True, strict=True)
     rec.log("/hand", rr.ViewCoordinates.RIGHT_HAND_Y_UP, static=True, strict=True)
     for problem in sorted(problems, key=lambda p: int(p["goal"])):
@@ -342,8 +347,7 @@ def _log_all(rec: rr.RecordingStream, problems: list[dict[str, Any]], plans: pd.
     by_plan = dict(tuple(paths.groupby("plan_id", sort=False)))
     poses_by = dict(tuple(hand_poses.groupby("plan_id", sort=False)))
     tree_by = dict(tuple(tree.groupby("plan_id", sort=False)))
-    hands: dict[int, int] = {}
-    n_hands = hand_poses.drop_duplicates(["plan_id", "rollout"]).groupby("goal").size()
+    placed: dict[int, int] = {}  # hands drawn so far per goal: the next one's place in the grid
     for plan in plans.itertuples(index=False):
         rows = by_plan.get(plan.plan_id)
         if plan.status != "solved" or rows is None:
@@ -360,21 +364,19 @@ def _log_all(rec: rr.RecordingStream, problems: list[dict[str, Any]], plans: pd.
             r_rows = rollouts[rollouts["rollout"] == k]
             outcome = str(r_rows["outcome"].iloc[0]) if len(r_rows) else ""
             goal = int(plan.goal)
-            _log_hand(rec, plan, int(k), pose_rows, outcome, hand_offset(hands.get(goal, 0), int(n_hands[goal])),
+            _log_hand(rec, plan, int(k), pose_rows, outcome, hand_offset(placed.get(goal, 0), n_hands[goal]),
                       r_rows, color)
-            hands[goal] = hands.get(goal, 0) + 1
+            placed[goal] = placed.get(goal, 0) + 1
 
 
-def _blueprint_for(problems: list[dict[str, Any]], plans: pd.DataFrame, hand_poses: pd.DataFrame,
-                   tree: pd.DataFrame) -> rrb.Blueprint:
-    featured = featured_plans(plans, hand_poses, tree)
+def _blueprint_for(problems: list[dict[str, Any]], plans: pd.DataFrame, featured: set[str],
+                   n_hands: dict[int, int]) -> rrb.Blueprint:
     chosen = plans[plans["plan_id"].isin(featured)].sort_values(["goal", "plan_seed"], kind="stable")
     by_goal: dict[int, list[tuple[str, int]]] = {}
     for row in chosen.itertuples(index=False):
         by_goal.setdefault(int(row.goal), []).append((str(row.variant), int(row.plan_seed)))
-    n_hands = hand_poses.drop_duplicates(["plan_id", "rollout"]).groupby("goal").size()
     return default_blueprint(sorted({int(p["goal"]) for p in problems}), list(dict.fromkeys(plans["variant"])),
-                             by_goal, {int(g): int(n) for g, n in n_hands.items()})
+                             by_goal, n_hands)
 
 
 def write_recording(path: str | Path, problems: list[dict[str, Any]], plans: pd.DataFrame, paths: pd.DataFrame,
@@ -397,10 +399,11 @@ def write_recording(path: str | Path, problems: list[dict[str, Any]], plans: pd.
         try:
             # Thread-local strict mode: Rerun otherwise turns bad input into warnings and logs nothing.
             with catch_and_log_exceptions("bench_critic.tracking.recording", strict=True):
-                checked = _checked(problems, plans, paths, hand_poses, tree)
-                p_, _, poses_, tree_ = checked
-                rec.send_blueprint(_blueprint_for(problems, p_, poses_, tree_), make_active=True, make_default=True)
-                _log_all(rec, problems, *checked)
+                plans_, paths_, poses_, tree_ = _checked(problems, plans, paths, hand_poses, tree)
+                featured, n_hands = featured_plans(plans_, poses_, tree_), _hands_per_goal(poses_)
+                rec.send_blueprint(_blueprint_for(problems, plans_, featured, n_hands), make_active=True,
+                                   make_default=True)
+                _log_all(rec, problems, plans_, paths_, poses_, tree_, featured, n_hands)
             rec.flush()
         finally:
             rec.disconnect()  # writes the footer and closes the file, also on failure (the file is then removed)

@@ -12,7 +12,7 @@ from typing import Any
 import rerun as rr
 import rerun.blueprint as rrb
 
-from bench_critic.tracking.recording_layout import goal_entity, series_root, variant_root
+from bench_critic.tracking.recording_layout import goal_entity, hand_goal, series_goal, series_root, variant_root
 from bench_critic.tracking.recording_style import _DRAW_ORDER, _POINT_RADIUS, HAND_SPACING_MM, TIMELINE
 
 TRAIL_TIME_RANGE = rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.infinite(),
@@ -59,10 +59,11 @@ def _goal_tab(goal: int, variants: Sequence[str], featured: Sequence[tuple[str, 
     grid = rrb.Grid(*panels, grid_columns=min(4, len(panels)), name=f"goal {goal}: one panel per variant")
     errors = [f"{series_root('errors', goal, v, s)}/**" for v, s in featured] or ["/errors/__none__"]
     bottom = rrb.Horizontal(
-        rrb.Spatial3DView(origin=f"/hand/g{goal}", name="hand (3-D): rollouts with detail",
+        rrb.Spatial3DView(origin=hand_goal(goal), name="hand (3-D): rollouts with detail",
                           eye_controls=_hand_eye(n_hands), line_grid=rrb.LineGrid3D(visible=False)),
-        rrb.Vertical(rrb.TimeSeriesView(origin=f"/loads/g{goal}", name="tendon loads (N): planned and measured"),
-                     rrb.TimeSeriesView(origin=f"/actions/g{goal}", name="plan actions (u_left, u_right)")),
+        rrb.Vertical(rrb.TimeSeriesView(origin=series_goal("loads", goal),
+                                        name="tendon loads (N): planned and measured"),
+                     rrb.TimeSeriesView(origin=series_goal("actions", goal), name="plan actions (u_left, u_right)")),
         rrb.TimeSeriesView(origin="/errors", contents=errors, name="error (mm): critic's prediction vs actual"),
         rrb.TextDocumentView(origin="/legend", name="legend"),
         column_shares=[3, 3, 3, 2],

@@ -89,11 +89,16 @@ def tree_entity(goal: int, variant: str, plan_seed: int) -> str:
     return f"{plan_root(goal, variant, plan_seed)}/tree"
 
 
-def series_root(kind: str, goal: int, variant: str, plan_seed: int) -> str:
-    """``/{kind}/g{goal}/{variant}/seed{plan_seed}``: a plan's time series of one kind (:data:`SERIES_KINDS`)."""
+def series_goal(kind: str, goal: int) -> str:
+    """``/{kind}/g{goal}``: one goal's time series of one kind (:data:`SERIES_KINDS`)."""
     if kind not in SERIES_KINDS:
         raise ValueError(f"unknown series kind {kind!r} (expected one of {SERIES_KINDS})")
-    return f"/{kind}/g{int(goal)}/{_part(variant)}/seed{int(plan_seed)}"
+    return f"/{kind}/g{int(goal)}"
+
+
+def series_root(kind: str, goal: int, variant: str, plan_seed: int) -> str:
+    """``/{kind}/g{goal}/{variant}/seed{plan_seed}``: a plan's time series of one kind (:data:`SERIES_KINDS`)."""
+    return f"{series_goal(kind, goal)}/{_part(variant)}/seed{int(plan_seed)}"
 
 
 SERIES_KINDS = ("errors", "loads", "actions", "planner")
@@ -101,9 +106,14 @@ SERIES_KINDS = ("errors", "loads", "actions", "planner")
 loads (planned and measured), the plan's actions, and the planner's best cost over iterations."""
 
 
+def hand_goal(goal: int) -> str:
+    """``/hand/g{goal}``: the 3-D hands of one goal."""
+    return f"/hand/g{int(goal)}"
+
+
 def hand_entity(goal: int, variant: str, plan_seed: int, rollout: int) -> str:
     """The 3-D hand of one rollout with a recorded pose."""
-    return f"/hand/g{int(goal)}/{_part(variant)}/seed{int(plan_seed)}/rollout{int(rollout)}"
+    return f"{hand_goal(goal)}/{_part(variant)}/seed{int(plan_seed)}/rollout{int(rollout)}"
 
 
 # ---------------------------------------------------------------------------------------------------------------------
