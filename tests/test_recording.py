@@ -22,6 +22,7 @@ from bench_critic.tracking.recording import (
     replay_command,
     write_recording,
 )
+from bench_critic.tracking.recording_blueprint import HAND_LOOK_MM, hand_offset
 from bench_critic.tracking.recording_layout import (
     STEP_MAX_POINTS,
     STRIP_MAX_POINTS,
@@ -32,10 +33,12 @@ from bench_critic.tracking.recording_layout import (
     lines_entity,
     occupied_cell_centres,
     plan_entity,
+    plan_root,
     rollout_entity,
     series_root,
     thinned,
     tree_entity,
+    workspace_mask,
 )
 from bench_critic.tracking.schemas import HAND_POSES, PATHS, PLANS, TREE
 
@@ -213,6 +216,16 @@ def test_blueprint_has_a_panel_per_variant_the_hand_and_the_series(written):
     [errors] = [v for v in series.values() if v["origin"] == "/errors"]
     assert sorted(errors["contents"]) == ["/errors/g0/H-CRITIC/seed3/**", "/errors/g0/MC-DROPOUT/seed5/**"]
     assert sum(v["class"] == "TextDocument" for v in views) == 2  # the legend, beside the panels and the planner
+    # legends off in a goal's series (they covered half of each plot); above the falling best costs in the planner's
+    for v in series.values():
+        assert v["legend"] == ({"visible": None, "corner": 2} if v["origin"] == "/planner"  # Corner2D.RightTop
+                               else {"visible": False, "corner": None}), v["name"]
+    # the side panels: the blueprint open (it lists what is hidden), the selection and the time panel collapsed
+    store = RrdReader(written).blueprints()[0]
+    states = {c.entity_path: c.to_record_batch().column(f"{kind}:state")[0].as_py()
+              for kind in ("PanelBlueprint", "TimePanelBlueprint")
+              for c in _chunks(written, f"{kind}:state", static=False, store=store)}
+    assert states == {"/blueprint_panel": [3], "/selection_panel": [2], "/time_panel": [2]}  # expanded, collapsed
 
 
 def test_blueprint_shows_the_step_timeline_up_to_the_cursor_in_2d_views(written):
@@ -241,6 +254,96 @@ def test_blueprint_holds_the_time_range_for_every_goal(tmp_path):
         # a panel per variant in each goal's tab; without plans one per goal (or one for the whole world)
         assert len(spatial) == max(1, len(problems)) * max(1, variants["variant"].nunique())
         assert all(r == [(TIMELINE, ("Infinite", None), ("CursorRelative", 0))] for r in spatial)
+
+
+MORE_SEEDS = {("H-CRITIC", 3): ["success", "collision"], ("H-CRITIC", 4): ["drop"], ("H-CRITIC", 7): ["success"],
+              ("MC-DROPOUT", 5): ["missed_goal", "success", "limit"]}
+
+
+def _with_detail(plan_id: str, poses: pd.DataFrame, tree: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The poses and tree of :func:`_detail`, moved to another plan."""
+    variant, _, seed = plan_id.split("/")
+    ids = {"plan_id": plan_id, "variant": variant, "plan_seed": int(seed[1:])}
+    return poses.assign(**ids), tree.assign(**ids)
+
+
+def test_each_panel_shows_one_plan_and_hides_the_others_and_the_tree(tmp_path):
+    """A variant's panel shows its plan with detail (here H-CRITIC s4, not its lowest seed) and that plan's rollouts;
+    its other plans and every tree are in the recording and in the panel's contents, but hidden by the blueprint."""
+    plans, paths = _tables(outcomes=MORE_SEEDS)
+    poses, tree = _with_detail("H-CRITIC/g0/s4", *_detail())
+    path = write_recording(tmp_path / "recording.rrd", [_problem()], plans, paths, hand_poses=poses, tree=tree)
+    entities = set(recording_summary(path)["entity_paths"])
+    panels = {v["name"]: v for v in blueprint_views(path) if v["class"] == "2D"}
+    hcritic = panels["H-CRITIC"]
+    assert hcritic["hidden"] == sorted([plan_root(0, "H-CRITIC", 3), plan_root(0, "H-CRITIC", 7),
+                                        tree_entity(0, "H-CRITIC", 4)])
+    assert all(e in entities for e in (plan_entity(0, "H-CRITIC", 3), lines_entity(0, "H-CRITIC", 7),
+                                       tree_entity(0, "H-CRITIC", 4)))  # hidden, not left out
+    shown = plan_root(0, "H-CRITIC", 4)
+    assert not any(h.startswith(shown + "/") or h == shown for h in hcritic["hidden"] if h != f"{shown}/tree")
+    assert panels["MC-DROPOUT"]["hidden"] == []  # its one plan, no tree
+    # without a plan with detail in a variant its lowest drawn seed is shown
+    plans2, paths2 = _tables(outcomes=MORE_SEEDS)
+    poses2, tree2 = _with_detail("MC-DROPOUT/g0/s5", *_detail())
+    path2 = write_recording(tmp_path / "other.rrd", [_problem()], plans2, paths2, hand_poses=poses2, tree=tree2)
+    panels2 = {v["name"]: v for v in blueprint_views(path2) if v["class"] == "2D"}
+    assert panels2["H-CRITIC"]["hidden"] == [plan_root(0, "H-CRITIC", 4), plan_root(0, "H-CRITIC", 7)]
+    assert panels2["MC-DROPOUT"]["hidden"] == [tree_entity(0, "MC-DROPOUT", 5)]
+
+
+def test_panels_frame_the_paths_goal_and_start(tmp_path):
+    plans, paths = _tables()
+    path = write_recording(tmp_path / "recording.rrd", [_problem()], plans, paths)
+    problem = _problem()
+    xy = paths[["x_mm", "y_mm"]].to_numpy()
+    points = np.vstack([xy, [problem["start"]], np.array(problem["goal_center"]) + problem["success_radius"],
+                        np.array(problem["goal_center"]) - problem["success_radius"]])
+    for v in (v for v in blueprint_views(path) if v["class"] == "2D"):
+        (x0, x1), (y0, y1) = v["bounds"]["x_range"], v["bounds"]["y_range"]
+        # the view's own coordinates: /world/g0 flips y, so the plane's y is the view's -y
+        assert x0 < points[:, 0].min() and x1 > points[:, 0].max(), v["name"]
+        assert y0 < -points[:, 1].max() and y1 > -points[:, 1].min(), v["name"]
+        assert x1 - x0 < 60.0  # framed on the paths, not the whole workspace (50 mm) with the obstacles around it
+
+
+def test_the_3d_view_is_framed_on_one_hand_and_the_series_follow_its_plan(tmp_path):
+    """Two hands (H-CRITIC s3, MC-DROPOUT s5): the 3-D view's eye looks at the first from close by, the second is
+    hidden in it; the loads, actions and errors show the first hand's plan, the other's hidden in the same views."""
+    plans, paths = _tables()
+    poses, tree = _detail()
+    poses2, _ = _with_detail("MC-DROPOUT/g0/s5", poses, tree)
+    path = write_recording(tmp_path / "recording.rrd", [_problem()], plans, paths,
+                           hand_poses=pd.concat([poses, poses2], ignore_index=True), tree=tree)
+    assert recording_summary(path)["hands"] == 2
+    views = blueprint_views(path)
+    [hand] = [v for v in views if v["class"] == "3D"]
+    assert hand["name"] == "hand (3-D): H-CRITIC s3 rollout 0"
+    assert hand["hidden"] == [hand_entity(0, "MC-DROPOUT", 5, 0)]
+    x, y = hand_offset(0, 2)
+    target = [x + HAND_LOOK_MM[0], y + HAND_LOOK_MM[1], HAND_LOOK_MM[2]]
+    assert hand["eye"]["look_target"] == pytest.approx(target) and hand["eye"]["eye_up"] == [0.0, 1.0, 0.0]
+    distance = math.dist(hand["eye"]["position"], target)
+    assert 100.0 < distance < 300.0  # one hand (some 200 mm tall) fills the view; its neighbours stand 200 mm away
+    series = {v["origin"]: v for v in views if v["class"] == "TimeSeries"}
+    for kind, origin in (("loads", "/loads/g0"), ("actions", "/actions/g0"), ("errors", "/errors")):
+        assert series[origin]["hidden"] == [series_root(kind, 0, "MC-DROPOUT", 5)], kind
+        assert series[origin]["name"].startswith("H-CRITIC s3: ")
+    assert series["/planner"]["hidden"] == []  # every plan's best cost
+
+
+def test_the_workspace_is_one_image_of_its_cells_and_the_legend_names_the_variants(written):
+    mask, x0, y0, cell = workspace_mask(_problem()["workspace"])
+    [chunk] = [c for c in _chunks(written, "Image:buffer", static=True) if c.entity_path == "/world/g0/workspace"]
+    batch = chunk.to_record_batch()
+    pixels = np.array(batch.column("Image:buffer").to_pylist()[0][0], dtype=np.uint8).reshape(*mask.shape, 3)
+    assert (pixels[mask] == recording.WORKSPACE_COLOR).all() and (pixels[~mask] == 255).all()
+    for component, expected in (("Transform3D:translation", [x0, y0, 0.0]), ("Transform3D:scale", [cell, cell, 1.0])):
+        [chunk] = [c for c in _chunks(written, component, static=True) if c.entity_path == "/world/g0/workspace"]
+        assert chunk.to_record_batch().column(component).to_pylist()[0] == [expected]
+    [legend] = [c for c in _chunks(written, "TextDocument:text", static=True) if c.entity_path == "/legend"]
+    text = legend.to_record_batch().column("TextDocument:text").to_pylist()[0][0]
+    assert "H-CRITIC **blue**, MC-DROPOUT **orange**" in text and "hidden" in text.lower()
 
 
 def test_rerun_cli_verifies(written):

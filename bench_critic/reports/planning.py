@@ -254,10 +254,14 @@ def _replay_lines(run_dir: Path) -> list[str]:
                 "that made it (one 2-D view per goal); `bench-critic report --recording` on this directory rewrites "
                 "it in the current layout, without the 3-D hand (whose poses only a rerun records).", ""]
     lines.append("`bench-critic replay` on this directory opens `recording.rrd` in the Rerun viewer: per goal one 2-D "
-                 "panel per variant (plans, every rollout on its own entity coloured by outcome, a marker where each "
-                 "ended, the planner's tree of the plans with detail), the 3-D hand, tendon loads (planned and "
-                 "measured), the plan's actions, the critic's predicted error against the model's actual error along "
-                 "the plan, and the planner's best cost over iterations.")
+                 "panel per variant, framed on the paths, showing one plan (the variant's plan with detail) and its "
+                 "rollouts as thin lines coloured by outcome with a marker where each ended, over the goal, the "
+                 "obstacles and the workspace; the variant's other plans and the planner's tree are in the recording "
+                 "but hidden (the viewer's blueprint panel shows them). Beside the panels the 3-D hand of the first "
+                 "rollout with a recorded pose (the other hands hidden in the same view), and below, for that hand's "
+                 "plan, the tendon loads (planned and measured), the plan's actions and the critic's predicted error "
+                 "against the model's actual error along the plan; a last tab holds the planner's best cost over "
+                 "iterations.")
     chosen = read_table(run_dir / HAND_POSES.name, HAND_POSES).drop_duplicates(["plan_id", "rollout"])
     if len(chosen):
         named = ", ".join(f"{r.plan_id} rollout {r.rollout}" for r in chosen.itertuples(index=False))
@@ -268,6 +272,10 @@ def _replay_lines(run_dir: Path) -> list[str]:
         lines += ["", "No rollout recorded the hand's pose (no plan with detail was solved)."]
     shots = sorted(run_dir.glob("replay_*.png"), key=lambda p: (len(p.stem), p.stem))  # step60 before step250
     if shots:
-        lines += ["", "The recording in the Rerun web viewer (headless Chromium; `scripts/replay_screenshots.py`):", ""]
-        lines += [f"![{shot.stem}]({shot.name})" for shot in shots]
+        lines += ["", "The recording in the Rerun web viewer (headless Chromium; `scripts/replay_screenshots.py`), as "
+                  "it opens, with the time cursor moved to each step (the field at the bottom right shows it):"]
+        for shot in shots:
+            step = shot.stem.removeprefix("replay_step")
+            lines += ["", f"![the recording at step {step}]({shot.name})" if step.isdigit()
+                      else f"![{shot.stem}]({shot.name})"]
     return [*lines, ""]

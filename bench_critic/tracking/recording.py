@@ -2,7 +2,8 @@
 
 This module and its siblings ``recording_layout`` (entity paths, shapes, the hand's kinematics),
 ``recording_style`` (colours, radii, the legend), ``recording_blueprint`` (the default blueprint),
-``recording_hand`` (the 3-D hand and the series) and ``recording_read`` (reading a file back) are the only ones in
+``recording_tabs`` (what it shows, from the tables), ``recording_hand`` (the 3-D hand and the series) and
+``recording_read`` (reading a file back) are the only ones in
 the project that import :mod:`rerun` (rerun-sdk 0.41.0; an ``.rrd`` is only readable by the release that wrote
 it). Everything is logged to a dedicated :class:`rerun.RecordingStream` (never the
 global one) whose only sink is a file, so parallel writers and tests never share state and no viewer is spawned.
@@ -11,7 +12,8 @@ Entity layout (positions in millimetres in the plane of the fingers, x right, y 
 
     /world/g{goal}                                    static Transform3D scale (1, -1, 1): Rerun's 2-D views draw
                                                       +y downwards, this makes the picture y-up; values stay in mm
-    /world/g{goal}/workspace                          static Points2D: centres of the occupied workspace cells
+    /world/g{goal}/workspace                          static Image (RGB) of the workspace's occupancy mask, pixel
+                                                      (i, j) its cell (i, j) (Transform3D: x0, y0, cell size)
     /world/g{goal}/obstacles                          static LineStrips2D: closed loops, polygons and circles (grey)
     /world/g{goal}/goal, .../success, .../start       static: goal circle and centre, success radius, start
     /world/g{goal}/{variant}/seed{s}/plan             static LineStrips2D: the planned path, every step (black);
@@ -26,7 +28,8 @@ Entity layout (positions in millimetres in the plane of the fingers, x right, y 
                                                       coloured and labelled by its outcome (what ended it)
     /world/g{goal}/{variant}/seed{s}/tree             static LineStrips2D (plans with detail): each node of the
                                                       planner's tree joined to its parent by a straight segment,
-                                                      coloured by its cost-to-come (viridis, low = dark)
+                                                      coloured by its cost-to-come (viridis, low = dark); hidden
+                                                      by the default blueprint
     /hand                                             static ViewCoordinates RIGHT_HAND_Y_UP
     /hand/g{goal}/{variant}/seed{s}/rollout{k}        a rollout with a recorded pose, in a grid (static
                                                       Transform3D, :func:`hand_offset`): .../palm (a static
@@ -48,11 +51,13 @@ Entity layout (positions in millimetres in the plane of the fingers, x right, y 
                                                       (plans with detail)
     /planner/g{goal}/{variant}/seed{s}                Scalars on the ``iteration`` timeline: the best cost at each
                                                       improvement
-    /legend                                           static TextDocument (markdown): what the colours mean
+    /legend                                           static TextDocument (markdown): what the colours mean, the
+                                                      variants' colours in the series
 
 Outcome colours: success blue, collision red, drop / overload / limit orange, missed_goal purple (any other outcome
-dark grey). Only solved plans with a planned path get entities; unsolved plans log nothing. Variants get fixed
-colours (:data:`VARIANT_COLORS`, in plan-table order) in the time series.
+dark grey). Lines and markers in the plane have radii in UI points (the same on screen at any zoom). Only solved
+plans with a planned path get entities; unsolved plans log nothing. Variants get fixed colours
+(:data:`VARIANT_COLORS`, in plan-table order) in the time series.
 
 *Plans with detail* are those the tables hold a tree or hand poses for (the scenario's ``planning.detail_plans``
 first plan seeds of each goal and variant, their first ``planning.detail_rollouts`` rollouts with poses); a run
@@ -65,12 +70,19 @@ is. What is logged per step in the plane is thinned (:func:`~bench_critic.tracki
 a path of n steps is logged at every k-th step, ``k = ceil(n / STEP_MAX_POINTS)``, and at its last step. The hand,
 the series and the planned path's line are not thinned.
 
-Default blueprint (sent with ``make_active`` and ``make_default``): one tab per goal, each holding a grid of 2-D
-views, one per variant (contents: the goal's workspace, obstacles, goal, start and ``/world/g{goal}/{variant}/**``,
-all with the visible time range ``step`` from ``infinite`` to ``cursor_relative(0)``, :data:`TRAIL_TIME_RANGE`), and
-below them the 3-D hand, the loads, the actions, the predicted against the actual error of the plans with detail,
-and the legend; a last tab holds the planner's best cost over iterations (switch the time panel to ``iteration``).
-The time panel is set to the ``step`` timeline.
+Default blueprint (sent with ``make_active`` and ``make_default``; :mod:`~bench_critic.tracking.recording_blueprint`
+from what :func:`goal_tabs` reads off the tables): one tab per goal, each holding a grid of 2-D views, one per
+variant (contents: the goal's workspace, obstacles, goal, start and ``/world/g{goal}/{variant}/**``, all with the
+visible time range ``step`` from ``infinite`` to ``cursor_relative(0)``, :data:`TRAIL_TIME_RANGE`, and one frame:
+the shown plans' paths, the goal, the start and nearby obstacles). Each shows one plan, the variant's lowest plan
+with detail (else its lowest solved seed), and its rollouts; its other plans (``.../seed{s}``) and every tree are
+hidden there (``EntityBehavior(visible=False)`` overrides: listed, greyed, in the viewer's blueprint panel, one click
+to show).
+The grid's last cell is the 3-D view, its eye on the first hand (the other hands hidden). Below: the loads, the actions
+and the predicted against the actual error of that hand's plan (the other plans with detail hidden in the same
+views), legends off, and the legend document; a last tab holds the planner's best cost over iterations (legend in
+its top right corner; switch the time panel to ``iteration``). The time panel is set to the ``step`` timeline and
+collapsed to its bar, as is the selection panel.
 
 The file is written atomically (:func:`bench_critic.tracking.atomic.atomic_write`): logged into a temporary file
 beside ``path``, the stream is disconnected (which writes the RRD footer and closes the file), then fsynced and
@@ -88,11 +100,17 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import rerun as rr
-import rerun.blueprint as rrb
 from rerun.error_utils import catch_and_log_exceptions
 
 from bench_critic.tracking.atomic import atomic_write
-from bench_critic.tracking.recording_blueprint import TRAIL_TIME_RANGE, default_blueprint, hand_grid, hand_offset
+from bench_critic.tracking.recording_blueprint import (
+    TRAIL_TIME_RANGE,
+    GoalTab,
+    default_blueprint,
+    hand_eye,
+    hand_grid,
+    hand_offset,
+)
 from bench_critic.tracking.recording_hand import _column, _log_hand, _series
 from bench_critic.tracking.recording_layout import (
     STRIP_MAX_POINTS,
@@ -101,12 +119,12 @@ from bench_critic.tracking.recording_layout import (
     goal_entity,
     lines_entity,
     obstacle_loops,
-    occupied_cell_centres,
     plan_entity,
     rollout_entity,
     series_root,
     thinned,
     tree_entity,
+    workspace_mask,
     xy_pairs,
 )
 from bench_critic.tracking.recording_read import (
@@ -120,12 +138,15 @@ from bench_critic.tracking.recording_style import (
     _DRAW_ORDER,
     _END_RADIUS,
     _LINE_RADIUS,
+    _PLAN_RADIUS,
     _POINT_RADIUS,
+    _ROLLOUT_LINE_RADIUS,
+    _START_RADIUS,
+    _TREE_RADIUS,
     COMMIT_LIMIT_BYTES,
     FULL_ROLLOUT_ALPHA,
     GOAL_COLOR,
     ITERATION_TIMELINE,
-    LEGEND,
     OBSTACLE_COLOR,
     OUTCOME_COLORS,
     PLAN_COLOR,
@@ -139,15 +160,18 @@ from bench_critic.tracking.recording_style import (
     _faded,
     _shade,
     _viridis,
+    legend_text,
     outcome_color,
     variant_color,
 )
+from bench_critic.tracking.recording_tabs import drawn_plans, featured_plans, goal_tabs
 from bench_critic.tracking.schemas import HAND_POSES, PATHS, PLANS, TREE
 
 __all__ = [  # the recording's public names, wherever in its modules they live
     "COMMIT_LIMIT_BYTES", "ITERATION_TIMELINE", "OUTCOME_COLORS", "TIMELINE", "TRAIL_TIME_RANGE", "VARIANT_COLORS",
-    "Color", "RecordingError", "blueprint_views", "default_blueprint", "featured_plans", "hand_grid", "hand_offset",
-    "outcome_color", "recording_summary", "replay_command", "rerun_executable", "variant_color", "write_recording",
+    "Color", "GoalTab", "RecordingError", "blueprint_views", "default_blueprint", "featured_plans", "goal_tabs",
+    "hand_eye", "hand_grid", "hand_offset", "outcome_color", "recording_summary", "replay_command", "rerun_executable",
+    "variant_color", "write_recording",
 ]
 
 
@@ -159,9 +183,12 @@ def _log_problem(rec: rr.RecordingStream, problem: dict[str, Any]) -> None:
     goal = int(problem["goal"])
     root = goal_entity(goal)
     rec.log(root, rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True, strict=True)
-    centres, cell = occupied_cell_centres(problem["workspace"])
-    rec.log(f"{root}/workspace", rr.Points2D(centres, radii=cell / 2.0, colors=WORKSPACE_COLOR,
-                                             draw_order=_DRAW_ORDER["workspace"]), static=True, strict=True)
+    mask, x0, y0, cell = workspace_mask(problem["workspace"])
+    pixels = np.full((*mask.shape, 3), 255, dtype=np.uint8)  # free cells white, as the view's background
+    pixels[mask] = WORKSPACE_COLOR[:3]
+    rec.log(f"{root}/workspace", rr.Transform3D(translation=[x0, y0, 0.0], scale=[cell, cell, 1.0]),
+            rr.Image(pixels, color_model="RGB", draw_order=_DRAW_ORDER["workspace"], magnification_filter="Nearest"),
+            static=True, strict=True)
     loops = obstacle_loops(problem.get("obstacles", []))
     rec.log(f"{root}/obstacles", rr.LineStrips2D(loops, radii=_LINE_RADIUS, colors=OBSTACLE_COLOR,
                                                  draw_order=_DRAW_ORDER["obstacles"]), static=True, strict=True)
@@ -177,7 +204,7 @@ def _log_problem(rec: rr.RecordingStream, problem: dict[str, Any]) -> None:
                             colors=SUCCESS_COLOR, labels="success radius", show_labels=False,
                             draw_order=_DRAW_ORDER["goal"]),
             static=True, strict=True)
-    rec.log(f"{root}/start", rr.Points2D(xy_pairs([problem["start"]], "start"), radii=_POINT_RADIUS * 1.5,
+    rec.log(f"{root}/start", rr.Points2D(xy_pairs([problem["start"]], "start"), radii=_START_RADIUS,
                                          colors=START_COLOR, labels="start", draw_order=_DRAW_ORDER["point"]),
             static=True, strict=True)
 
@@ -198,7 +225,7 @@ def _log_plan(rec: rr.RecordingStream, plan: Any, rows: pd.DataFrame, rollouts: 
         return
     entity = plan_entity(goal, variant, seed)
     rec.log(entity,
-            rr.LineStrips2D([xy], radii=_LINE_RADIUS, colors=PLAN_COLOR, labels=str(plan.plan_id), show_labels=False,
+            rr.LineStrips2D([xy], radii=_PLAN_RADIUS, colors=PLAN_COLOR, labels=str(plan.plan_id), show_labels=False,
                             draw_order=_DRAW_ORDER["plan"]),
             static=True, strict=True)
     keep = thinned(len(steps))
@@ -259,7 +286,7 @@ def _log_rollouts(rec: rr.RecordingStream, plan: Any, rows: pd.DataFrame) -> Non
     if not ends:
         return
     rec.log(lines_entity(goal, variant, seed),
-            rr.LineStrips2D(lines, radii=_LINE_RADIUS / 2, colors=line_colors, labels=labels, show_labels=False,
+            rr.LineStrips2D(lines, radii=_ROLLOUT_LINE_RADIUS, colors=line_colors, labels=labels, show_labels=False,
                             draw_order=_DRAW_ORDER["full"]), static=True, strict=True)
     ends.sort(key=lambda e: (e[0], e[3]))
     at = np.array([e[0] for e in ends], dtype=np.int64)
@@ -291,7 +318,7 @@ def _log_tree(rec: rr.RecordingStream, plan: Any, nodes: pd.DataFrame) -> None:
     colors = np.concatenate([_viridis(nodes["cost"].to_numpy(np.float64)[child]),
                              np.full((len(child), 1), TREE_ALPHA, dtype=np.uint8)], axis=1)
     rec.log(tree_entity(int(plan.goal), str(plan.variant), int(plan.plan_seed)),
-            rr.LineStrips2D(strips, radii=_LINE_RADIUS / 3, colors=colors, draw_order=_DRAW_ORDER["tree"]),
+            rr.LineStrips2D(strips, radii=_TREE_RADIUS, colors=colors, draw_order=_DRAW_ORDER["tree"]),
             static=True, strict=True)
 
 
@@ -320,38 +347,21 @@ def _checked(problems: list[dict[str, Any]], plans: pd.DataFrame, paths: pd.Data
     return plans, paths, hand_poses, tree
 
 
-def featured_plans(plans: pd.DataFrame, hand_poses: pd.DataFrame, tree: pd.DataFrame) -> set[str]:
-    """The plans with detail: those with a tree or hand poses; without either table's rows, the lowest solved plan
-    seed of each goal and variant."""
-    ids = set(hand_poses["plan_id"]) | set(tree["plan_id"])
-    if ids:
-        return ids
-    solved = plans[plans["status"] == "solved"]
-    return set(solved.sort_values("plan_seed", kind="stable").groupby(["goal", "variant"])["plan_id"].first())
-
-
-def _hands_per_goal(hand_poses: pd.DataFrame) -> dict[int, int]:
-    """How many rollouts with a recorded pose (3-D hands) each goal has."""
-    counts = hand_poses.drop_duplicates(["plan_id", "rollout"]).groupby("goal").size()
-    return {int(g): int(n) for g, n in counts.items()}
-
-
 def _log_all(rec: rr.RecordingStream, problems: list[dict[str, Any]], plans: pd.DataFrame, paths: pd.DataFrame,
-             hand_poses: pd.DataFrame, tree: pd.DataFrame, featured: set[str], n_hands: dict[int, int]) -> None:
+             hand_poses: pd.DataFrame, tree: pd.DataFrame, featured: set[str], tabs: list[GoalTab]) -> None:
     variants = list(dict.fromkeys(plans["variant"]))
     colors = {v: variant_color(i) for i, v in enumerate(variants)}
-    rec.log("/legend", rr.TextDocument(LEGEND, media_type=rr.MediaType.MARKDOWN), static=True, strict=True)
+    rec.log("/legend", rr.TextDocument(legend_text(variants), media_type=rr.MediaType.MARKDOWN), static=True,
+            strict=True)
     rec.log("/hand", rr.ViewCoordinates.RIGHT_HAND_Y_UP, static=True, strict=True)
     for problem in sorted(problems, key=lambda p: int(p["goal"])):
         _log_problem(rec, problem)
     by_plan = dict(tuple(paths.groupby("plan_id", sort=False)))
     poses_by = dict(tuple(hand_poses.groupby("plan_id", sort=False)))
     tree_by = dict(tuple(tree.groupby("plan_id", sort=False)))
-    placed: dict[int, int] = {}  # hands drawn so far per goal: the next one's place in the grid
-    for plan in plans.itertuples(index=False):
-        rows = by_plan.get(plan.plan_id)
-        if plan.status != "solved" or rows is None:
-            continue
+    places = {(t.goal, *hand): hand_offset(i, len(t.hands)) for t in tabs for i, hand in enumerate(t.hands)}
+    for plan in drawn_plans(plans, paths).itertuples(index=False):
+        rows = by_plan[plan.plan_id]
         kind = rows["kind"]
         rollouts = rows[kind == "rollout"]
         color = colors[str(plan.variant)]
@@ -363,20 +373,8 @@ def _log_all(rec: rr.RecordingStream, problems: list[dict[str, Any]], plans: pd.
                                                                                                    sort=True):
             r_rows = rollouts[rollouts["rollout"] == k]
             outcome = str(r_rows["outcome"].iloc[0]) if len(r_rows) else ""
-            goal = int(plan.goal)
-            _log_hand(rec, plan, int(k), pose_rows, outcome, hand_offset(placed.get(goal, 0), n_hands[goal]),
-                      r_rows, color)
-            placed[goal] = placed.get(goal, 0) + 1
-
-
-def _blueprint_for(problems: list[dict[str, Any]], plans: pd.DataFrame, featured: set[str],
-                   n_hands: dict[int, int]) -> rrb.Blueprint:
-    chosen = plans[plans["plan_id"].isin(featured)].sort_values(["goal", "plan_seed"], kind="stable")
-    by_goal: dict[int, list[tuple[str, int]]] = {}
-    for row in chosen.itertuples(index=False):
-        by_goal.setdefault(int(row.goal), []).append((str(row.variant), int(row.plan_seed)))
-    return default_blueprint(sorted({int(p["goal"]) for p in problems}), list(dict.fromkeys(plans["variant"])),
-                             by_goal, n_hands)
+            place = places[(int(plan.goal), str(plan.variant), int(plan.plan_seed), int(k))]
+            _log_hand(rec, plan, int(k), pose_rows, outcome, place, r_rows, color)
 
 
 def write_recording(path: str | Path, problems: list[dict[str, Any]], plans: pd.DataFrame, paths: pd.DataFrame,
@@ -400,10 +398,10 @@ def write_recording(path: str | Path, problems: list[dict[str, Any]], plans: pd.
             # Thread-local strict mode: Rerun otherwise turns bad input into warnings and logs nothing.
             with catch_and_log_exceptions("bench_critic.tracking.recording", strict=True):
                 plans_, paths_, poses_, tree_ = _checked(problems, plans, paths, hand_poses, tree)
-                featured, n_hands = featured_plans(plans_, poses_, tree_), _hands_per_goal(poses_)
-                rec.send_blueprint(_blueprint_for(problems, plans_, featured, n_hands), make_active=True,
-                                   make_default=True)
-                _log_all(rec, problems, plans_, paths_, poses_, tree_, featured, n_hands)
+                featured = featured_plans(plans_, poses_, tree_)
+                tabs = goal_tabs(problems, plans_, paths_, poses_, tree_, featured)
+                rec.send_blueprint(default_blueprint(tabs), make_active=True, make_default=True)
+                _log_all(rec, problems, plans_, paths_, poses_, tree_, featured, tabs)
             rec.flush()
         finally:
             rec.disconnect()  # writes the footer and closes the file, also on failure (the file is then removed)

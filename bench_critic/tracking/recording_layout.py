@@ -167,6 +167,13 @@ def occupied_cell_centres(workspace: dict[str, Any]) -> tuple[np.ndarray, float]
     return workspace_cell_centres(workspace), float(workspace["cell_mm"])
 
 
+def workspace_mask(workspace: dict[str, Any]) -> tuple[np.ndarray, float, float, float]:
+    """The occupancy mask of a workspace spec as booleans (row ``i`` the cells at ``y0 + i * cell_mm``: drawn as an
+    image whose pixel ``(i, j)`` spans that cell), its ``x0``, ``y0`` and ``cell_mm``."""
+    _, cell = occupied_cell_centres(workspace)  # checks the spec, as the planner does
+    return np.asarray(workspace["mask"]) != 0, float(workspace["x0"]), float(workspace["y0"]), cell
+
+
 def thinned(n: int, max_points: int = STEP_MAX_POINTS) -> np.ndarray:
     """Indices ``0, k, 2k, ...`` and ``n - 1`` of a path of ``n`` positions, ``k = ceil(n / max_points)``: at most
     ``max_points + 1`` indices, evenly spaced, the first and the last always kept; all of them when

@@ -62,7 +62,10 @@ def recording_summary(path: str | Path) -> dict[str, Any]:
 def blueprint_views(path: str | Path) -> list[dict[str, Any]]:
     """The views of the recording's (first) blueprint, each as ``{"entity": its blueprint entity, "class": "2D",
     "3D", "TimeSeries" or "TextDocument", "name", "origin", "contents": its contents query (a list of entity path
-    expressions)}``; :class:`RecordingError` naming the file when it holds no blueprint."""
+    expressions), "hidden": the entity paths it hides (``EntityBehavior(visible=False)`` overrides, sorted),
+    "bounds": a 2-D view's visual bounds ``{"x_range", "y_range"}`` (the view's own coordinates) or None, "eye": a
+    3-D view's eye ``{"position", "look_target", "eye_up"}`` or None, "legend": a time series' legend ``{"visible",
+    "corner"}`` as set (None where not)}``; :class:`RecordingError` naming the file when it holds no blueprint."""
     path = Path(path)
     try:
         reader = RrdReader(path)
@@ -78,11 +81,31 @@ def blueprint_views(path: str | Path) -> list[dict[str, Any]]:
         names = column("ViewBlueprint:display_name")
         origins = column("ViewBlueprint:space_origin")
         queries = {e.removesuffix("/ViewContents"): q for e, q in column("ViewContents:query").items()}
+        hidden: dict[str, list[str]] = {}
+        for e, visible in column("EntityBehavior:visible").items():
+            view, _, entity = e.partition("/ViewContents/overrides/")
+            if visible == [False]:
+                hidden.setdefault(view, []).append("/" + entity.removesuffix("/visualizers"))
+        parts = {f"{kind}:{field}": column(f"{kind}:{field}") for kind, fields in _PROPERTIES.items()
+                 for field in fields}
     except Exception as e:  # the reader raises RuntimeError / ValueError with its own wording
         raise RecordingError(f"could not read the blueprint of Rerun recording {path}: {e}") from e
+
+    def prop(view: str, kind: str) -> dict[str, Any] | None:
+        values = {f: parts[f"{kind}:{f}"].get(f"{view}/{kind}") for f in _PROPERTIES[kind]}
+        values = {f: v[0] if isinstance(v, list) and len(v) == 1 else v for f, v in values.items()}
+        return values if any(v is not None for v in values.values()) else None
+
     return [{"entity": view, "class": cls[0], "name": (names.get(view) or [None])[0],
-             "origin": (origins.get(view) or [None])[0], "contents": list(queries.get(view) or [])}
+             "origin": (origins.get(view) or [None])[0], "contents": list(queries.get(view) or []),
+             "hidden": sorted(hidden.get(view, [])), "bounds": (prop(view, "VisualBounds2D") or {}).get("range"),
+             "eye": prop(view, "EyeControls3D"), "legend": prop(view, "PlotLegend")}
             for view, cls in sorted(classes.items())]
+
+
+_PROPERTIES = {"VisualBounds2D": ("range",), "EyeControls3D": ("position", "look_target", "eye_up"),
+               "PlotLegend": ("visible", "corner")}
+"""The view properties :func:`blueprint_views` reads back, by archetype and field."""
 
 
 def _instances(reader: RrdReader, is_static: bool, component: str, entity: re.Pattern[str] | None = None) -> int:

@@ -21,7 +21,7 @@ COMMIT_LIMIT_BYTES = 20 * 2**20
 
 Color = tuple[int, int, int] | tuple[int, int, int, int]
 
-WORKSPACE_COLOR: Color = (255, 240, 170)
+WORKSPACE_COLOR: Color = (255, 244, 200)
 OBSTACLE_COLOR: Color = (128, 128, 128)
 GOAL_COLOR: Color = (230, 0, 230)
 SUCCESS_COLOR: Color = (240, 150, 240)
@@ -42,40 +42,55 @@ VARIANT_COLORS: tuple[Color, ...] = ((31, 119, 180), (255, 127, 14), (44, 160, 4
 FINGER_COLOR: Color = (110, 130, 160)
 PALM_COLOR: Color = (170, 170, 170)
 OBJECT_COLOR: Color = (230, 160, 60)
+VARIANT_COLOR_NAMES = ("blue", "orange", "green", "red", "purple", "brown", "pink", "grey", "olive", "cyan")
+"""What :data:`VARIANT_COLORS` are called in the legend."""
 FULL_ROLLOUT_ALPHA = 90
-"""Opacity (0-255) of a rollout's static full line, so the points on the ``step`` timeline stand out."""
+"""Opacity (0-255) of a rollout's static whole line, so its points up to the cursor (opaque) stand out on it."""
 TREE_ALPHA = 110
-"""Opacity of the planner's tree, drawn under the paths."""
+"""Opacity of the planner's tree, drawn under the paths (hidden by default)."""
 HAND_SPACING_MM = 200.0
 """The 3-D hands of a goal stand in a grid, this far apart along x (and 1.2 times as far along y)."""
 
-# Line radii and point radii in mm; draw order: higher is drawn on top.
-_LINE_RADIUS = 0.3
-_POINT_RADIUS = 0.6
-_END_RADIUS = 1.5
+# Radii: negative values are UI points (Rerun's convention: the same on screen at any zoom, so a 2-D panel framed on
+# a few millimetres does not blow the markers up), positive ones mm. Draw order: higher is drawn on top.
+_LINE_RADIUS = -1.0
+_PLAN_RADIUS = -1.3
+_ROLLOUT_LINE_RADIUS = -0.6
+_TREE_RADIUS = -0.5
+_POINT_RADIUS = -1.4
+_START_RADIUS = -4.5
+_END_RADIUS = -4.5
 _DRAW_ORDER = {"workspace": 0.0, "obstacles": 5.0, "tree": 7.0, "goal": 10.0, "full": 15.0, "plan": 20.0,
                "point": 30.0, "end": 35.0}
 
 
 LEGEND = """\
-# bench-critic recording
+**2-D panels**, one per variant (mm, y up): **one plan** (the plan with detail) and its rollouts. **Black**: the
+planned path; thin lines: its rollouts, coloured by outcome: **blue** success, **red** collision, **orange** drop /
+overload / limit, **purple** missed goal; a big dot where each rollout ended (hover for what ended it). The dots up
+to the time cursor are where the object was up to `step`. **Grey** obstacles, **magenta** goal and success circles,
+**green** start, **pale yellow** the workspace.
 
-Positions in mm in the plane of the fingers (x right, y up); scrub the `step` timeline.
+**Hidden, one click away**: each variant's other plans and the planner's tree (its cost-to-come, dark = low): the
+eye icons under the panel's `seed{s}` entities in the blueprint panel (left).
 
-* one 2-D panel per variant: **black** line, the planned path (dots: the planned positions up to `step`);
-  rollouts (dots: the object's positions up to `step`; faded line: the whole rollout) coloured by outcome:
-  **blue** success, **red** collision, **orange** drop / overload / limit, **purple** missed goal; the large
-  dot at a rollout's last step says what ended it (hover for its name); the faint coloured web is the planner's
-  tree of the plans with detail (its cost-to-come, dark = low)
-* **grey**: obstacles; **pale yellow**: occupied workspace cells; **magenta**: goal and success circles;
-  **green**: start
-* `hand`: the hand itself (fingers, palm or pad, the object with a radius marking its rotation) of the rollouts
-  with a recorded pose, posed at each step from the joint angles and object pose measured during the rollout
-* `loads`: tendon loads (N), planned by the model (`planned`) and measured (`rollout k`); `actions`: the plan's
-  normalized actuator velocities; `errors`: the critic's predicted error of each step's segment against the
-  model's actual error over it from where the rollouts really were (mean over rollouts), mm
-* `planner` tab: the best cost at each improvement, on the `iteration` timeline (select it in the time panel)
+**hand (3-D)**: one rollout's hand (fingers, palm or pad, the object with a radius marking its rotation), posed at
+every step from the joint angles and object pose measured while it ran; the other variants' hands are hidden in
+the same view.
+
+**Series** of that hand's plan (the other variants' are hidden in the same views; hover a line for its name):
+tendon loads (N) planned by the model and measured in the rollout (darker); the plan's actions (normalized
+actuator velocities); the critic's predicted error of each step's segment against the model's actual error over
+it from where the rollouts were (mean over rollouts, darker), mm. Left in the variant's colour, right lighter.
+
+**planner** tab: each plan's best cost at each improvement, on the `iteration` timeline (pick it in the time bar).
 """
+
+
+def legend_text(variants: list[str]) -> str:
+    """:data:`LEGEND` and the key of the variants' colours in the series."""
+    key = ", ".join(f"{v} **{VARIANT_COLOR_NAMES[i % len(VARIANT_COLOR_NAMES)]}**" for i, v in enumerate(variants))
+    return LEGEND + (f"\nVariant colours in the series: {key}.\n" if variants else "")
 
 
 # ---------------------------------------------------------------------------------------------------------------------
