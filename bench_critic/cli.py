@@ -20,10 +20,11 @@ DEFAULT_CACHE = Path(os.environ.get("BENCH_CRITIC_CACHE", ".cache/bench-critic")
 
 
 def _check_file(path: str, hand: str | None, profile: str | None, sets, echo: bool) -> list[str]:
-    """The errors of every (hand, profile) of a scenario file -- every registered hand and defined profile
-    unless one is named; with ``echo``, a line per one that validates."""
-    errors: dict[str, list[str]] = {}  # message -> the hands it holds for (one line for a mistake every hand shares)
-    for h in sorted(HANDS) if hand is None else [hand]:
+    """The errors of every (hand, profile) of a scenario file -- the file's own ``hand.model``, every registered
+    hand and every defined profile unless one is named -- each mistake once, naming the hands it holds for
+    unless it holds for every one; with ``echo``, a line per (hand, profile) that validates."""
+    errors: dict[str, tuple[ScenarioError, list]] = {}  # message -> (error, the hands it holds for)
+    for h in [None, *sorted(HANDS)] if hand is None else [hand]:  # None: the hand the file names
         for prof in PROFILES if profile is None else (profile,):
             try:
                 sc = load_scenario(path, prof, hand=h, sets=sets)
@@ -32,12 +33,18 @@ def _check_file(path: str, hand: str | None, profile: str | None, sets, echo: bo
                     continue
                 raise
             except ScenarioError as err:
-                errors.setdefault(str(err), []).append(h)
+                errors.setdefault(str(err), (err, []))[1].append(h)
                 break
-            if echo:
+            if echo and h is not None:  # the file's own hand is one of the registered ones, echoed as such
                 print(f"{path} [{h}, {prof}]: ok  (name {sc.name}, seed {sc.seed}, {sc.data.episodes} "
                       f"episodes, hash {sc.digest()})")
-    return [f"{message} (hand{'s' if len(hs) > 1 else ''} {', '.join(hs)})" for message, hs in errors.items()]
+    out = []
+    for err, held in errors.values():
+        named = [h for h in held if h is not None]
+        if hand is None and named and set(named) != set(HANDS):  # a mistake of some hands' sections
+            err = err.within(f"hand{'s' if len(named) > 1 else ''} {', '.join(named)}")
+        out.append(str(err))
+    return out
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
@@ -123,6 +130,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     sc = _load(args)
     kind = get_kind(sc.kind)
     out = _out_dir(args.out)
+    resume = _resume_target(sc, out) if args.resume else None  # another scenario's run is refused before any work
     progress = Progress(not args.no_progress)
     executor_kind, workers, executor = _executor(args, sc)
     run_dir = None
@@ -135,8 +143,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         collected_s = round(time.perf_counter() - start, 2)
         if kind.check is not None:
             _check_against_data(args.scenario, kind, sc, dataset)
-        if args.resume:
-            run_dir = RunDir.resume(out or _unfinished_run(sc), sc, _command(args))
+        if resume is not None:
+            run_dir = RunDir.resume(resume, sc, _command(args))
             print(f"resuming {run_dir.path}", file=sys.stderr)
         else:
             run_dir = RunDir.create(sc, _command(args), out)
@@ -175,8 +183,25 @@ def _check_against_data(path: str, kind, sc, dataset) -> None:
         raise ScenarioError(f"{path}: {err}") from None
 
 
-def _unfinished_run(sc) -> Path:
-    """The newest run directory of ``sc`` (same hash) under runs/ that did not complete."""
+def _resume_target(sc, out: Path | None) -> Path | None:
+    """The run directory ``--resume`` continues: ``--out``, else the newest unfinished run of ``sc``. None where there
+    is none -- the run was stopped before its directory existed, during its data collection -- and the run starts
+    (in ``--out``, else a new directory) with the episodes the cache holds."""
+    from bench_critic.tracking.rundir import holds_run
+
+    if out is not None and holds_run(out, sc):
+        return out
+    found = _unfinished_run(sc) if out is None else None
+    if found is not None:
+        return found
+    what = (f"{out} holds no run yet" if out is not None else
+            f"no unfinished run of {sc.name!r} (profile {sc.profile}, hash {sc.digest()[:8]}) under runs/{sc.name}/")
+    print(f"bench-critic: {what}: starting it; the episodes collected so far come from the cache", file=sys.stderr)
+    return None
+
+
+def _unfinished_run(sc) -> Path | None:
+    """The newest run directory of ``sc`` (same hash) under runs/ that did not complete, if any."""
     from bench_critic.tracking.rundir import read_manifest
 
     found = []
@@ -186,10 +211,7 @@ def _unfinished_run(sc) -> Path:
                 found.append(path)
         except ValueError:
             continue
-    if not found:
-        raise ValueError(f"no unfinished run of {sc.name!r} (profile {sc.profile}, hash {sc.digest()[:8]}) under "
-                         f"runs/{sc.name}/ to resume; give its directory with --out")
-    return found[-1]
+    return found[-1] if found else None
 
 
 def _cmd_instrument(args: argparse.Namespace) -> int:
@@ -316,7 +338,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_run)
     p.add_argument("--resume", action="store_true",
                    help="continue an interrupted run (--out DIR, or the newest unfinished one) without redoing "
-                        "finished cells; give the same --profile, --hand and --set")
+                        "finished cells, or start it where it was stopped before its directory existed (the data "
+                        "collected so far come from the cache); give the same --profile, --hand and --set")
     p = sub.add_parser("report", help="rebuild the reports of finished runs from their stored tables")
     p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR", help="finished run directories (e.g. results/*/default)")
     p.add_argument("--out", default=None, help="build the reports there (one sub-directory per run when several)")

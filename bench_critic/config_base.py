@@ -1,5 +1,5 @@
-"""The neutral base of every config model, the constrained number types the config sections share, and the
-merge of nested config mappings.
+"""The neutral base of every config model, the constrained number types the config sections share, the error a
+validator raises about one field, and the merge of nested config mappings.
 
 Every section of a scenario (hand, data, models, critics, planning, studies) builds on these, so no config
 module has to import another stage's package for them.
@@ -29,6 +29,15 @@ class Strict(BaseModel):
     errors), instances are immutable."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class FieldError(ValueError):
+    """A model validator's error about one of the model's fields (``field``, a dotted path below the model): the
+    scenario's messages show it under that field instead of under the whole model (``(top level)``)."""
+
+    def __init__(self, field: str, message: str):
+        super().__init__(message)
+        self.field = tuple(field.split("."))
 
 
 def deep_merge(base: dict, override: dict) -> dict:

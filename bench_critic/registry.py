@@ -8,6 +8,12 @@ no registry module imports its components), then the modules named in ``BENCH_CR
 that is how a component outside this package takes part, also in spawned worker processes, which inherit
 the environment.
 
+A component whose module is heavy (torch, gpytorch, pybullet, ...) is registered by reference instead:
+``CRITICS.register("CRITIC", Lazy("bench_critic.critics.local_gp:build_critic"), config=LocalGPOptions,
+summary=...)`` in a light module describes it -- name, summary, settings model -- and its module is imported the
+first time the component is used (an entry's ``obj`` read, a :class:`Lazy` called). That is how ``bench-critic
+list`` and ``validate`` answer without loading any learning or physics code.
+
 A registered config model selects a component's settings by name: :meth:`Registry.validate_config`
 validates ``{"name": NAME, ...}`` against the model registered as NAME (a tagged union whose members are
 whatever is registered, which a static pydantic ``Union`` cannot be when plugins add members).
@@ -32,15 +38,65 @@ class RegistryError(ValueError):
     """An unknown name, or a name registered twice."""
 
 
+_UNRESOLVED = object()  # a Lazy not resolved yet (None may be what it resolves to)
+
+
+class Lazy:
+    """A component named by ``"module:attr"``, imported the first time it is used: called (it calls the component)
+    or resolved (:meth:`resolve`, what an entry's ``obj`` does)."""
+
+    __slots__ = ("ref", "_obj")
+
+    def __init__(self, ref: str):
+        module, sep, attr = ref.partition(":")
+        if not (sep and module and attr):
+            raise RegistryError(f"a lazy reference is 'module:attr', got {ref!r}")
+        self.ref = ref
+        self._obj: Any = _UNRESOLVED
+
+    @property
+    def module(self) -> str:
+        """The module the component lives in (not imported by asking)."""
+        return self.ref.partition(":")[0]
+
+    def resolve(self) -> Any:
+        """The component itself (its module imported now, once)."""
+        if self._obj is _UNRESOLVED:
+            module, _, attr = self.ref.partition(":")
+            obj: Any = importlib.import_module(module)
+            try:
+                for part in attr.split("."):
+                    obj = getattr(obj, part)
+            except AttributeError:
+                raise RegistryError(f"{self.ref}: {module} has no {attr!r}") from None
+            self._obj = obj
+        return self._obj
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        return self.resolve()(*args, **kwargs)
+
+    def __reduce__(self) -> tuple:
+        return Lazy, (self.ref,)
+
+    def __repr__(self) -> str:
+        return f"Lazy({self.ref!r})"
+
+
 @dataclass(frozen=True)
 class Entry(Generic[T]):
-    """A registered component: its name, the object (class, factory or record), its config model, a summary."""
+    """A registered component: its name, the object (class, factory or record) or a :class:`Lazy` reference to it,
+    its config model, a summary and the module it lives in."""
 
     name: str
-    obj: T
+    target: T | Lazy
     config: type[BaseModel] | None = None
     summary: str = ""
     module: str = ""
+
+    @property
+    def obj(self) -> T:
+        """The component (imported now if it was registered by reference)."""
+        return self.target.resolve() if isinstance(self.target, Lazy) else self.target
 
 
 _plugins_loaded: set[str] = set()
@@ -77,15 +133,21 @@ class Registry(Generic[T]):
     def __post_init__(self) -> None:
         _REGISTRIES.append(self)
 
-    def register(self, name: str, obj: T | None = None, *, config: type[BaseModel] | None = None,
+    def register(self, name: str, obj: T | Lazy | None = None, *, config: type[BaseModel] | None = None,
                  summary: str = "", replace: bool = False) -> Any:
-        """Register ``obj`` as ``name``; without ``obj``, a decorator that registers what it decorates."""
+        """Register ``obj`` (or a :class:`Lazy` reference to it) as ``name``; without ``obj``, a decorator that
+        registers what it decorates."""
         if not isinstance(name, str) or not name:
             raise RegistryError(f"a {self.noun} name must be a non-empty string, got {name!r}")
 
         def add(o: T) -> T:
-            if name in self._entries and not replace and self._entries[name].obj is not o:
+            if name in self._entries and not replace and self._entries[name].target is not o:
                 raise RegistryError(f"{self.noun} {name!r} is already registered (by {self._entries[name].module})")
+            if isinstance(o, Lazy):
+                if not summary:  # its docstring cannot be read without importing it
+                    raise RegistryError(f"{self.noun} {name!r}: a component registered by reference needs a summary")
+                self._entries[name] = Entry(name, o, config, summary, o.module)
+                return o
             doc = summary or (getattr(o, "__doc__", None) or "").strip().split("\n")[0]
             self._entries[name] = Entry(name, o, config, doc, getattr(o, "__module__", ""))
             return o

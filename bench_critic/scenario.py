@@ -11,7 +11,9 @@ field path and what was expected.
 
 from __future__ import annotations
 
+import functools
 import json
+import re
 from collections.abc import Sequence
 from copy import deepcopy
 from pathlib import Path
@@ -20,7 +22,7 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import Field, ValidationError, field_validator, model_validator
 
-from bench_critic.config_base import MAX_SEED, PositiveInt, Strict, deep_merge
+from bench_critic.config_base import MAX_SEED, FieldError, PositiveInt, Strict, deep_merge
 from bench_critic.critics.config import CriticsConfig
 from bench_critic.data.config import DataConfig
 from bench_critic.executors import EXECUTORS
@@ -35,7 +37,28 @@ PROFILES = ("quick", "default", "paper")
 
 
 class ScenarioError(ValueError):
-    """A scenario file is unreadable or invalid. ``str(err)`` is the complete message for the user."""
+    """A scenario file is unreadable or invalid. ``str(err)`` is the complete message for the user: a first line
+    naming the file (``message``, with what it was loaded with in brackets: ``context``), then one indented line
+    per bad field (``fields``), each naming the field's path and what was expected."""
+
+    def __init__(self, message: str, fields: Sequence[str] = (), context: Sequence[str] = ()):
+        self.message, self.fields, self.context = message, tuple(fields), tuple(context)
+        head = f"{message} ({', '.join(context)})" if context else message
+        lines = [f"{head}:" if fields else head, *(f"  {f}" for f in fields)]
+        super().__init__("\n".join(_LONG_QUOTE.sub(lambda m: repr(_cut(m.group(1))), line) for line in lines))
+
+    def within(self, *context: str) -> ScenarioError:
+        """The same error with more ``context`` on its first line (such as the hands it holds for)."""
+        return type(self)(self.message, self.fields, (*self.context, *context))
+
+
+# A name or value the file gives, quoted back in a message, is cut to this many characters.
+MAX_SHOWN = 60
+_LONG_QUOTE = re.compile(rf"'([^'\n]{{{MAX_SHOWN + 1},}})'")
+
+
+def _cut(text: str, limit: int = MAX_SHOWN) -> str:
+    return text if len(text) <= limit else f"{text[:limit - 3]}..."
 
 
 class ProfileNotDefined(ScenarioError):
@@ -104,10 +127,10 @@ class Scenario(Strict):
             present = getattr(self, section) is not None
             readers = [k for k, sections in by_kind.items() if section in sections]
             if section in by_kind[self.kind] and not present:
-                raise ValueError(f"kind {self.kind!r} needs a {section} section")
+                raise FieldError(section, f"missing: kind {self.kind!r} needs a {section} section")
             if section not in by_kind[self.kind] and present:
-                raise ValueError(f"{section} is only read by kind {' or '.join(map(repr, readers))}, "
-                                 f"not {self.kind!r}")
+                raise FieldError(section, f"only read by kind {' or '.join(map(repr, readers))}, not {self.kind!r}: "
+                                          "remove the section or change kind")
         return self
 
     def digest(self) -> str:
@@ -153,6 +176,13 @@ def _load_bounded(path: Path, text: str):
         loader.dispose()
 
 
+@functools.lru_cache(maxsize=64)
+def _load_once(path: Path, text: str):
+    """``_load_bounded`` once per file and content: ``validate`` and ``list`` read each file, and the parts it
+    extends, once per hand and profile, and parsing it again was most of their time. Callers copy the result."""
+    return _load_bounded(path, text)
+
+
 def _read_yaml(path: Path) -> dict:
     try:
         size = path.stat().st_size
@@ -165,7 +195,7 @@ def _read_yaml(path: Path) -> dict:
     except OSError as err:
         raise ScenarioError(f"{path}: cannot read the scenario file ({err.strerror or err})") from None
     try:
-        data = _load_bounded(path, text)
+        data = deepcopy(_load_once(path, text))
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
@@ -198,18 +228,64 @@ def _resolve_parts(path: Path, seen: tuple[Path, ...] = ()) -> dict:
     return deep_merge(merged, data)
 
 
-def _format_errors(path: Path, profile: str, err: ValidationError, sets: Sequence[str] = ()) -> str:
-    given = "".join(f", --set {item}" for item in sets)
-    lines = [f"{path}: invalid scenario (profile {profile}{given}):"]
-    for e in err.errors():
-        loc = ".".join(str(x) for x in e["loc"]) or "(top level)"
-        msg = e["msg"]
-        if e["type"] == "extra_forbidden":
-            msg = "unknown field (check its spelling against the schema)"
-        elif "input" in e and e["type"] not in ("missing",):
-            msg = f"{msg} (got {e['input']!r})"
-        lines.append(f"  {loc}: {msg}")
-    return "\n".join(lines)
+# A message shows a bad value up to MAX_SHOWN characters, never a section -- a mapping or a list of them is the
+# resolved configuration, which the field's path already points into.
+MAX_FIELD_LINES = 20  # a file this broken gets the first ones and a count
+MAX_SETS_SHOWN = 120  # characters of --set overrides named on the first line; more are counted instead
+_PYDANTIC_PREFIXES = ("Value error, ", "Assertion failed, ")
+
+
+def _shown(value: Any) -> str | None:
+    """A bad value as a message quotes it: a scalar or a flat list, cut to ``MAX_SHOWN``; None for a section."""
+    if isinstance(value, dict) or (isinstance(value, list) and any(isinstance(v, (dict, list)) for v in value)):
+        return None
+    return _cut(repr(value))
+
+
+def _field_line(e: dict) -> str:
+    """One pydantic error as ``field.path: what was expected (got value)``."""
+    loc, msg = tuple(e["loc"]), e["msg"]
+    cause = (e.get("ctx") or {}).get("error")
+    if isinstance(cause, FieldError):  # a model validator's error about one of its fields
+        loc, msg = (*loc, *cause.field), str(cause)
+    for prefix in _PYDANTIC_PREFIXES:
+        msg = msg.removeprefix(prefix)
+    if e["type"] == "extra_forbidden":
+        msg = "unknown field (check its spelling against the schema)"
+    elif e["type"] != "missing" and "input" in e and (shown := _shown(e["input"])) is not None:
+        if not (isinstance(e["input"], str) and repr(e["input"]) in msg):  # a registry's message quotes it already
+            msg = f"{msg} (got {shown})"
+    msg = " ".join(msg.split())  # a validator's message is one line
+    return f"{'.'.join(str(x) for x in loc) or '(top level)'}: {msg}"
+
+
+def _format_errors(path: Path, profile: str, err: ValidationError, sets: Sequence[str] = ()) -> ScenarioError:
+    """The schema's errors as one ``ScenarioError``: the file and what it was loaded with, a line per bad field."""
+    lines = list(dict.fromkeys(_field_line(e) for e in err.errors()))  # a union's members may repeat a line
+    if len(lines) > MAX_FIELD_LINES:
+        lines = [*lines[:MAX_FIELD_LINES], f"... and {len(lines) - MAX_FIELD_LINES} more"]
+    given = [f"--set {item}" for item in sets]
+    if len(", ".join(given)) > MAX_SETS_SHOWN:
+        given = [f"{len(sets)} --set overrides"]
+    return ScenarioError(f"{path}: invalid scenario", lines, [f"profile {profile}", *given])
+
+
+def _overlay(path: Path, data: dict, overrides: dict) -> dict:
+    """``overrides`` (a hand's or a profile's) merged over the file's ``data``. A field the file gives as a number,
+    a list or a boolean where the overrides set fields of it is an error here: merged, the overrides' mapping
+    would replace the mistake and the schema would report fields the file never left out."""
+    def check(base: dict, over: dict, prefix: str) -> None:
+        for key, value in over.items():
+            if not isinstance(value, dict) or key not in base:
+                continue
+            if isinstance(base[key], (list, int, float, bool)):  # a string may be a registered name's shorthand
+                got = _shown(base[key]) or f"a {type(base[key]).__name__}"
+                raise ScenarioError(f"{path}: {prefix}{key}: expected a mapping of its fields, got {got}")
+            if isinstance(base[key], dict):
+                check(base[key], value, f"{prefix}{key}.")
+
+    check(data, overrides, "")
+    return deep_merge(data, overrides)
 
 
 def _pop_sections(path: Path, data: dict, key: str, known, noun: str) -> dict:
@@ -239,7 +315,7 @@ def _apply_hand(path: Path, data: dict, hand: str | None) -> dict:
         raise ScenarioError(f"{path}: hands.{model}.hand.model: the section is chosen by the model, it cannot set it")
     if isinstance(model, str) and model in HANDS:  # the design's own values under everything the file says
         data = deep_merge({"hand": HANDS.get(model).overrides}, data)
-    return deep_merge(data, overrides)
+    return _overlay(path, data, overrides)
 
 
 def resolve_dict(path: str | Path, profile: str = "default", hand: str | None = None) -> dict:
@@ -258,7 +334,7 @@ def resolve_dict(path: str | Path, profile: str = "default", hand: str | None = 
         raise ScenarioError(f"{path}: profiles.{profile}: expected a mapping of overrides")
     if "profile" in data:
         raise ScenarioError(f"{path}: profile: set by the loader, not in the file; use profiles.<name> for overrides")
-    data = deep_merge(data, overrides)
+    data = _overlay(path, data, overrides)
     data["profile"] = profile
     return data
 
@@ -271,11 +347,12 @@ def parse_set(item: str) -> tuple[list[str], Any]:
     if not sep or not all(p.strip() for p in parts):
         raise ScenarioError(f"--set {item!r}: expected dotted.key=value, e.g. planning.seeds=20")
     if len(text) > 10_000:
-        raise ScenarioError(f"--set {key}: the value is longer than 10,000 characters")
+        raise ScenarioError(f"--set {_cut(key)}: the value is longer than 10,000 characters")
     try:
         value = yaml.safe_load(text) if text.strip() else None
     except yaml.YAMLError as err:
-        raise ScenarioError(f"--set {key}: the value {text!r} is not valid YAML ({getattr(err, 'problem', err)})") \
+        raise ScenarioError(f"--set {_cut(key)}: the value {_cut(text)!r} is not valid YAML "
+                            f"({getattr(err, 'problem', err)})") \
             from None
     return [p.strip() for p in parts], value
 
@@ -291,12 +368,12 @@ def apply_sets(data: dict, sets: Sequence[str]) -> dict:
             last = depth == len(parts) - 1
             if isinstance(node, list):
                 if not part.isdigit() or int(part) >= len(node):
-                    raise ScenarioError(f"--set {item}: {here}: expected a list index below {len(node)}")
+                    raise ScenarioError(f"--set {_cut(item)}: {here}: expected a list index below {len(node)}")
                 key: Any = int(part)
             elif isinstance(node, dict):
                 key = part
             else:
-                raise ScenarioError(f"--set {item}: {'.'.join(parts[:depth])} is a value, not a section")
+                raise ScenarioError(f"--set {_cut(item)}: {'.'.join(parts[:depth])} is a value, not a section")
             if last:
                 node[key] = value
             else:
@@ -319,12 +396,15 @@ def load_scenario(path: str | Path, profile: str = "default", overrides: dict[st
     if overrides:
         data = deep_merge(data, overrides)
     if sets:
-        if any(parse_set(item)[0][0] == "profile" for item in sets):
-            raise ScenarioError(f"{path}: --set profile: choose the profile with --profile")
-        data = apply_sets(data, sets)
+        try:
+            if any(parse_set(item)[0][0] == "profile" for item in sets):
+                raise ScenarioError("--set profile: choose the profile with --profile")
+            data = apply_sets(data, sets)
+        except ScenarioError as err:  # an override that does not fit this file: name the file
+            raise ScenarioError(f"{path}: {err.message}", err.fields, err.context) from None
     try:
         # Strict JSON-mode validation: YAML lists may fill tuples, but "40" is no integer, 12.5 no
         # count and "yes" no boolean -- no silent coercion.
         return Scenario.model_validate_json(json.dumps(data), strict=True)
     except ValidationError as err:
-        raise ScenarioError(_format_errors(path, profile, err, sets)) from None
+        raise _format_errors(path, profile, err, sets) from None

@@ -1,5 +1,6 @@
 """The package's boundaries, read from its source: module sizes, imports across packages, import circles,
-the planner's independence from the hand, and names spelled in one place."""
+the planner's independence from the hand, the reports' from the stages, a schema that imports no heavy library
+(not even for types), and names spelled in one place."""
 
 from __future__ import annotations
 
@@ -9,6 +10,10 @@ from pathlib import Path
 import pytest
 
 from bench_critic.critics.registry import CRITICS
+from bench_critic.executors import EXECUTORS
+from bench_critic.experiments import KINDS
+from bench_critic.hand.spec import HANDS
+from bench_critic.planning.interfaces import COSTS, PLANNERS
 from bench_critic.planning.variants import STANDARD
 
 PACKAGE = Path(__file__).resolve().parents[1] / "bench_critic"
@@ -33,6 +38,28 @@ def _runtime_imports(tree: ast.AST) -> list[ast.ImportFrom | ast.Import]:
                 continue
             if isinstance(child, ast.Import | ast.ImportFrom):
                 found.append(child)
+            visit(child)
+
+    visit(tree)
+    return found
+
+
+def _module_level_imports(tree: ast.AST, types: bool) -> list[str]:
+    """The modules imported when a module is (those inside functions are not), with ``types`` also those under
+    ``if TYPE_CHECKING:``."""
+    found = []
+
+    def visit(node: ast.AST) -> None:
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef | ast.Lambda):
+                continue
+            if isinstance(child, ast.If) and getattr(child.test, "id", None) == "TYPE_CHECKING" and not types:
+                continue
+            if isinstance(child, ast.Import):
+                found.extend(a.name for a in child.names)
+            elif isinstance(child, ast.ImportFrom) and child.module and not child.level:
+                found.append(child.module)
+                found.extend(f"{child.module}.{a.name}" for a in child.names)  # a submodule imported by name
             visit(child)
 
     visit(tree)
@@ -100,6 +127,44 @@ def test_the_planner_sees_only_learned_models():
     hand = [(m, t) for m, edges in import_graph().items() if m.startswith("bench_critic.planning")
             for t, _ in edges if t.startswith("bench_critic.hand")]
     assert hand == []
+
+
+def test_the_reports_read_stored_results_only():
+    stages = [(m, t) for m, edges in import_graph().items() if m.startswith("bench_critic.reports")
+              for t, _ in edges if t.startswith(("bench_critic.planning", "bench_critic.experiments"))]
+    assert stages == []
+
+
+HEAVY = ("torch", "gpytorch", "pybullet", "ray", "ompl", "pandas", "scipy", "matplotlib")
+
+
+def test_the_schema_and_the_registries_import_no_heavy_library_not_even_for_types():
+    """What ``validate`` and ``list`` import -- the scenario schema, the command line, every registry's built-in
+    modules -- and every module they import, type-only imports included, import none of the heavy libraries when
+    imported: a component whose code needs one is registered by reference. (Through a type-only import the
+    critics' registry once reached Algorithm 1, the data store and the hand: an import circle back to the
+    scenario.)"""
+    mods = modules()
+    trees = {name: ast.parse(path.read_text()) for name, path in mods.items()}
+    roots = ["bench_critic.scenario", "bench_critic.cli", *(m for r in (CRITICS, COSTS, PLANNERS, KINDS, EXECUTORS,
+                                                                        HANDS) for m in r.builtins)]
+    reached, todo = set(), list(roots)
+    while todo:
+        name = todo.pop()
+        if name in reached or name not in mods:  # another library, or a namespace package (no __init__)
+            continue
+        reached.add(name)
+        parts = name.split(".")
+        todo += [".".join(parts[:i]) for i in range(2, len(parts))]  # its packages' __init__ run first
+        todo += _module_level_imports(trees[name], types=True)
+    heavy = {name: sorted({m.split(".")[0] for m in _module_level_imports(trees[name], types=False)} & set(HEAVY))
+             for name in reached}
+    assert {name: libs for name, libs in heavy.items() if libs} == {}
+
+
+def test_the_plan_statuses_are_spelled_in_one_module():
+    spelled = [m for m, path in modules().items() if '"no_solution"' in path.read_text()]
+    assert spelled == ["bench_critic.plan_names"]
 
 
 @pytest.mark.parametrize("name", [STANDARD, *CRITICS.names()])

@@ -3,6 +3,7 @@ validate in a scenario, and plan end to end; registry errors name what is regist
 
 from __future__ import annotations
 
+import pickle
 import sys
 import types
 from pathlib import Path
@@ -11,10 +12,11 @@ import numpy as np
 import pytest
 
 from bench_critic.cli import main
+from bench_critic.config_base import Strict
 from bench_critic.critics.registry import CRITICS
 from bench_critic.planning.costs import path_length_mm
 from bench_critic.planning.interfaces import COSTS, PLANNERS, Branch, make_cost
-from bench_critic.registry import PLUGINS_ENV, Registry, RegistryError, load_plugins, unload_plugin
+from bench_critic.registry import PLUGINS_ENV, Lazy, Registry, RegistryError, load_plugins, unload_plugin
 from bench_critic.scenario import ScenarioError, load_scenario
 from bench_critic.tracking.tables import read_table
 
@@ -171,3 +173,36 @@ def test_the_order_of_names_follows_the_builtins_not_the_import_order(monkeypatc
         monkeypatch.setitem(sys.modules, module, types.ModuleType(module))  # "imported": nothing left to load
         reg.register(name, component(module))
     assert reg.names() == ("a1", "a2", "b1", "b2", "x")
+
+
+class WidgetConfig(Strict):
+    name: str
+    weight: float = 1.0
+
+
+def test_a_component_registered_by_reference_is_described_without_importing_it(tmp_path, monkeypatch):
+    (tmp_path / "toy_lazy_widgets.py").write_text("def make():\n    return 42\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    reg: Registry = Registry("widget")
+    reg.register("eager", lambda: 1, summary="made in place")
+    reg.register("w", Lazy("toy_lazy_widgets:make"), config=WidgetConfig, summary="a widget made elsewhere")
+    assert reg.names() == ("eager", "w") and "w" in reg
+    entry = reg.entry("w")
+    assert (entry.summary, entry.module, entry.config) == ("a widget made elsewhere", "toy_lazy_widgets", WidgetConfig)
+    assert reg.validate_config({"name": "w", "weight": 2.0}).weight == 2.0
+    assert "toy_lazy_widgets" not in sys.modules  # described, listed and validated: not imported
+    assert entry.target() == 42 and "toy_lazy_widgets" in sys.modules  # called: imported now
+    assert reg.get("w") is sys.modules["toy_lazy_widgets"].make
+    monkeypatch.delitem(sys.modules, "toy_lazy_widgets")
+
+
+def test_a_reference_is_module_colon_name_and_needs_a_summary():
+    reg: Registry = Registry("widget")
+    with pytest.raises(RegistryError, match="'module:attr'"):
+        Lazy("bench_critic.planning.costs.path_length_mm")
+    with pytest.raises(RegistryError, match="needs a summary"):
+        reg.register("w", Lazy("bench_critic.planning.costs:path_length_mm"))
+    reg.register("w", Lazy("bench_critic.planning.costs:no_such_function"), summary="mistyped")
+    with pytest.raises(RegistryError, match="bench_critic.planning.costs has no 'no_such_function'"):
+        reg.get("w")
+    assert pickle.loads(pickle.dumps(Lazy("bench_critic.planning.costs:path_length_mm")))([[0, 0], [3, 4]]) == 5

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -11,7 +12,8 @@ from bench_critic.cli import main
 from bench_critic.executors import SerialExecutor
 from bench_critic.experiments import get_kind
 from bench_critic.scenario import load_scenario
-from bench_critic.tracking.rundir import RunDir, read_manifest
+from bench_critic.tracking.atomic import TMP_SUFFIX
+from bench_critic.tracking.rundir import RunDir, holds_run, read_manifest
 from bench_critic.tracking.tables import read_table
 
 from conftest import SCENARIOS
@@ -95,6 +97,51 @@ def test_resume_refuses_another_scenario(tiny_planning, tmp_path):
     other = load_scenario(SCENARIOS / "horseshoe.yaml", "quick")
     with pytest.raises(ValueError, match="cannot resume"):
         RunDir.resume(tmp_path / "r", other, "test")
+
+
+def test_holds_run_tells_a_run_to_resume_from_a_run_never_started(tiny_planning, tmp_path):
+    assert not holds_run(tmp_path / "never", tiny_planning)  # stopped before its directory existed
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "empty" / f".manifest.json.x{TMP_SUFFIX}").write_text("{")  # a writer killed at the first write
+    assert not holds_run(tmp_path / "empty", tiny_planning)
+    RunDir.create(tiny_planning, "test", tmp_path / "empty")
+    assert holds_run(tmp_path / "empty", tiny_planning)
+    assert list((tmp_path / "empty").glob(f"*{TMP_SUFFIX}")) == []  # the half-written file removed
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "notes.txt").write_text("mine")
+    with pytest.raises(ValueError, match="holds no manifest.json, so it is no run directory"):
+        holds_run(tmp_path / "other", tiny_planning)
+    with pytest.raises(ValueError, match="cannot resume"):
+        holds_run(tmp_path / "empty", load_scenario(SCENARIOS / "horseshoe.yaml", "quick"))
+
+
+def test_resume_without_out_continues_the_newest_unfinished_run_or_starts_one(tiny_planning, tmp_path, monkeypatch,
+                                                                              capsys):
+    from bench_critic.cli import _resume_target
+
+    monkeypatch.chdir(tmp_path)
+    assert _resume_target(tiny_planning, None) is None
+    err = capsys.readouterr().err
+    digest = tiny_planning.digest()[:8]
+    assert f"no unfinished run of 'horseshoe' (profile quick, hash {digest}) under runs/horseshoe/: starting it" in err
+    root = Path("runs", tiny_planning.name)  # where a run without --out goes (relative to the working directory)
+    RunDir.create(tiny_planning, "test", root / f"20260101T000000Z-{tiny_planning.digest()[:8]}").complete()
+    assert _resume_target(tiny_planning, None) is None  # a complete run is not continued: a new one starts
+    older = RunDir.create(tiny_planning, "test", root / f"20260102T000000Z-{tiny_planning.digest()[:8]}")
+    newer = RunDir.create(tiny_planning, "test", root / f"20260103T000000Z-{tiny_planning.digest()[:8]}")
+    newer.fail("interrupted", "test")
+    (root / f"20260104T000000Z-{tiny_planning.digest()[:8]}").mkdir()  # no manifest: never started
+    assert _resume_target(tiny_planning, None) == newer.path != older.path
+    assert _resume_target(tiny_planning, tmp_path / "new") is None
+    assert f"{tmp_path / 'new'} holds no run yet: starting it" in capsys.readouterr().err
+
+
+def test_resume_into_another_scenarios_run_is_refused_before_any_work(tiny_planning, tmp_path, capsys):
+    RunDir.create(tiny_planning, "test", tmp_path / "r")
+    code = main(["run", str(SCENARIOS / "horseshoe.yaml"), "--profile", "quick", "--resume", "--out",
+                 str(tmp_path / "r"), "--cache-dir", str(tmp_path / "cache"), "--no-progress"])
+    assert code == 1 and "cannot resume" in capsys.readouterr().err
+    assert not (tmp_path / "cache").exists()  # refused before collecting
 
 
 def test_a_fresh_run_into_an_old_directory_reuses_nothing(tiny_planning, tmp_path):

@@ -63,7 +63,7 @@ PLAN = "name: x\nkind: planning\nplanning:\n  goals: [{center: [0, -70], obstacl
     ("name: x\ndata:\n  policy: {hold_steps: [30, 5]}\n", "data.policy", "low <= high"),
     ("description: no name\n", "name", "Field required"),
     ("name: x\nexecution: {executor: slurm}\n", "execution.executor", "expected one of local, ray"),
-    ("name: x\nkind: planning\n", "(top level)", "needs a planning section"),
+    ("name: x\nkind: planning\n", "planning", "missing: kind 'planning' needs a planning section"),
     (PLAN + "  variants: [STANDARD, Q-CRITIC]\n", "planning.variants.1", "unknown variant 'Q-CRITIC'"),
     (PLAN + "  seeds: -1\n", "planning.seeds", "greater than 0"),
     (PLAN.replace("[]", "[{circle: {center: [1, -70], radius: 3}}]"), "planning.goals.0", "inside obstacles[0]"),

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bench_critic.critics.registry import CRITICS, CriticContext
+from bench_critic.critics.registry import CriticContext
 from bench_critic.models.transition import TransitionModel
 
 
@@ -61,11 +61,9 @@ class MCDropoutSpread:
         return _group_by_steps(queries, lambda s, a: _spread(self.model.mc_rollout(s, a, self.passes, self.seed)))
 
 
-@CRITICS.register("ENSEMBLE", summary="spread of the bootstrap ensemble's rollouts (self-uncertainty)")
 def build_ensemble(ctx: CriticContext, options=None) -> EnsembleSpread:
     return EnsembleSpread(ctx.ensemble())
 
 
-@CRITICS.register("MC-DROPOUT", summary="spread of MC-dropout rollouts of the model (self-uncertainty)")
 def build_mc_dropout(ctx: CriticContext, options=None) -> MCDropoutSpread:
     return MCDropoutSpread(ctx.model, ctx.mc_passes, ctx.seed)

@@ -1,4 +1,4 @@
-"""A global exact GP critic (EXACT-GP): the baseline the local GP is compared with; registers EXACT-GP."""
+"""A global exact GP critic (EXACT-GP): the baseline the local GP is compared with, and its builder."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from bench_critic.critics.gp_model import (
     fit_on_subsample,
     fixed_model,
 )
-from bench_critic.critics.registry import CRITICS, CriticContext
+from bench_critic.critics.registry import CriticContext
 
 
 class ExactGPCritic:
@@ -108,7 +108,6 @@ class ExactGPCritic:
         return self.predict(queries)[0]
 
 
-@CRITICS.register("EXACT-GP", summary="one exact GP on a subsample, (x, u, n) and history")
 def build_exact(ctx: CriticContext, options=None) -> GPCritic:
     x, e = ctx.samples.queries(True), ctx.samples.targets(True)
     return GPCritic(ExactGPCritic(x, e, ctx.config.exact_gp_points, ctx.seed), True)

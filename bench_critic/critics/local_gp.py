@@ -1,4 +1,5 @@
-"""The paper's local GP critic (batched) and its slow gpytorch reference; registers CRITIC and H-CRITIC.
+"""The paper's local GP critic (batched), its slow gpytorch reference, and the builders of CRITIC, H-CRITIC and
+the repaired H-CRITICs (registered, with their settings, in critics/registry.py).
 
 CRITIC queries (x, u, n); H-CRITIC appends the n_h past actions (the paper's history input). Both fit one set
 of ARD hyperparameters on a subsample (``critics.hyper_subsample``) and condition on the ``critics.k`` nearest
@@ -26,7 +27,8 @@ from bench_critic.critics.gp_model import (
     fixed_model,
 )
 from bench_critic.critics.neighbours import NearestNeighbours, NeighbourIndex
-from bench_critic.critics.registry import CRITICS, CriticContext, CriticOptions
+from bench_critic.critics.options import LocalGPOptions, RepairedOptions
+from bench_critic.critics.registry import CriticContext
 from bench_critic.standardize import Standardizer
 
 Metric = Literal["standardized", "kernel"]
@@ -98,10 +100,15 @@ class LocalGP:
             (B, K) int64 training-row indices, nearest first.
         """
         qn = self.scaler.apply(check_queries(queries, self.dim))
-        return self._search(qn).numpy()
+        return self._search(qn, self._scaled(qn)).numpy()
 
-    def _search(self, qn: np.ndarray) -> torch.Tensor:
-        return self.index.search(qn if self.metric == "standardized" else qn / self.hyper.lengthscales)
+    def _scaled(self, qn: np.ndarray) -> torch.Tensor:
+        """Standardized queries divided by the lengthscales: what the kernel sees, and the kernel metric's points."""
+        return torch.from_numpy(qn) / self._ls
+
+    def _search(self, qn: np.ndarray, qs: torch.Tensor) -> torch.Tensor:
+        """The neighbours of the standardized queries ``qn`` (``qs``: the same, scaled) in this GP's metric."""
+        return self.index.search(qn if self.metric == "standardized" else qs.numpy())
 
     @property
     def neighbour_index(self) -> str:
@@ -127,8 +134,8 @@ class LocalGP:
             ValueError: a query of the wrong dimension, or with NaN/inf.
         """
         qn = self.scaler.apply(check_queries(queries, self.dim))
-        idx = self._search(qn)
-        qs = torch.from_numpy(qn) / self._ls
+        qs = self._scaled(qn)  # once, for the search (kernel metric) and the kernel
+        idx = self._search(qn, qs)
         means, variances = [], []
         with torch.no_grad():
             for start in range(0, len(qn), GP_CHUNK):
@@ -163,8 +170,6 @@ class LocalGP:
         return mean, var
 
 
-
-
 def reference_local_gp_predict(x_train: np.ndarray, e_train: np.ndarray, query: np.ndarray, k: int,
                                hyper: GPHyper, scaler: Standardizer) -> tuple[float, float]:
     """The local GP's prediction at ONE query, computed the slow, obvious way with gpytorch itself.
@@ -197,30 +202,6 @@ def reference_local_gp_predict(x_train: np.ndarray, e_train: np.ndarray, query: 
         return float(post.mean[0]), float(post.variance[0])
 
 
-class LocalGPOptions(CriticOptions):
-    """The local-GP critics' repairs, each an option (issue #11; the defaults are the paper's choices):
-
-    * ``neighbours``: ``standardized`` (the paper's Euclidean distance on z-scored inputs) or ``kernel`` (the
-      distance the fitted ARD kernel uses: in 87-D the history block otherwise decides who the neighbours are);
-    * ``init``: the lengthscales' start, ``uniform`` sqrt(D) or ``blockwise`` ((x, u, n) and history weighing
-      the same; :func:`~bench_critic.critics.gp_model.blockwise_lengthscales`);
-    * ``target``: H-CRITIC's, ``paper`` (future + history error, Algorithm 1) or ``future`` (the error a
-      planner's edge is about; CRITIC's target always).
-    """
-
-    neighbours: Literal["standardized", "kernel"] = "standardized"
-    init: Literal["uniform", "blockwise"] = "uniform"
-    target: Literal["paper", "future"] = "paper"
-
-
-class RepairedOptions(LocalGPOptions):
-    """H-CRITIC-R: the H-CRITIC with every repair on."""
-
-    neighbours: Literal["standardized", "kernel"] = "kernel"
-    init: Literal["uniform", "blockwise"] = "blockwise"
-    target: Literal["paper", "future"] = "future"
-
-
 def build_local(ctx: CriticContext, with_history: bool, options: LocalGPOptions) -> GPCritic:
     """A local GP critic on the context's samples, with or without the history input, with ``options``' repairs."""
     x = ctx.samples.queries(with_history)
@@ -234,44 +215,13 @@ def build_local(ctx: CriticContext, with_history: bool, options: LocalGPOptions)
     return GPCritic(LocalGP(x, e, ctx.config.k, hyper, scaler, metric=options.neighbours), with_history, target)
 
 
-@CRITICS.register("CRITIC", config=LocalGPOptions, summary="local GP on (x, u, n) (the paper's CRITIC)")
 def build_critic(ctx: CriticContext, options: LocalGPOptions) -> GPCritic:
     return build_local(ctx, False, options)
 
 
-@CRITICS.register("H-CRITIC", config=LocalGPOptions,
-                  summary="local GP on (x, u, n) and the n_h past actions (the paper's H-CRITIC)")
 def build_h_critic(ctx: CriticContext, options: LocalGPOptions) -> GPCritic:
     return build_local(ctx, True, options)
 
 
-@CRITICS.register("H-CRITIC-R", config=RepairedOptions,
-                  summary="the H-CRITIC repaired: neighbours in the kernel's metric, block-wise start, future target")
 def build_h_critic_repaired(ctx: CriticContext, options: RepairedOptions) -> GPCritic:
     return build_local(ctx, True, options)
-
-
-# Each repair alone, for the ablation that tells which of them matters (scenarios/critic_repairs.yaml).
-class KernelNeighboursOptions(LocalGPOptions):
-    """H-CRITIC with only its neighbours found in the kernel's metric."""
-
-    neighbours: Literal["standardized", "kernel"] = "kernel"
-
-
-class BlockwiseInitOptions(LocalGPOptions):
-    """H-CRITIC with only its lengthscales started block-wise."""
-
-    init: Literal["uniform", "blockwise"] = "blockwise"
-
-
-class FutureTargetOptions(LocalGPOptions):
-    """H-CRITIC with only its target the future error."""
-
-    target: Literal["paper", "future"] = "future"
-
-
-for _name, _options, _what in (("H-CRITIC+KNN", KernelNeighboursOptions, "neighbours in the kernel's metric"),
-                               ("H-CRITIC+INIT", BlockwiseInitOptions, "block-wise lengthscale start"),
-                               ("H-CRITIC+FUT", FutureTargetOptions, "future-only target")):
-    CRITICS.register(_name, build_h_critic_repaired, config=_options,
-                     summary=f"the H-CRITIC with one repair: {_what}")

@@ -14,7 +14,6 @@ import pandas as pd
 
 from bench_critic.critics.setup import prepare
 from bench_critic.executors import Executor
-from bench_critic.experiments import KINDS, Kind
 from bench_critic.scenario import Scenario
 from bench_critic.tracking.rundir import RunDir
 from bench_critic.tracking.schemas import ACTION_CHANGES
@@ -46,7 +45,3 @@ def report(run_dir: str | Path) -> str:
     from bench_critic.reports.critics import write_action_changes_report
 
     return write_action_changes_report(run_dir)
-
-
-KINDS.register("action_changes", Kind(run, report),
-               summary="model error vs the number of past and future action changes (paper Fig. 2b)")

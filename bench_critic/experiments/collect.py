@@ -8,7 +8,6 @@ from pathlib import Path
 from bench_critic.data.store import Collector
 from bench_critic.evaluation.instrument import read_instrument
 from bench_critic.executors import Executor
-from bench_critic.experiments import KINDS, Kind
 from bench_critic.scenario import Scenario
 from bench_critic.tracking.rundir import RunDir, read_manifest
 
@@ -39,7 +38,3 @@ def report(run_dir: str | Path) -> str:
     return write_collection_report(dataset, arcs, manifest.get("collection", {}), run_dir, manifest["command"],
                                    scenario=manifest["scenario"], seed=manifest["seed"],
                                    instrument=read_instrument(run_dir))
-
-
-KINDS.register("collect", Kind(run, report),
-               summary="collect (or load) the random-action data: summary, workspace, instrument")

@@ -18,7 +18,6 @@ import pandas as pd
 from bench_critic.critics.registry import make_critic
 from bench_critic.critics.setup import critic_context, prepare
 from bench_critic.executors import Executor
-from bench_critic.experiments import KINDS, Kind
 from bench_critic.scenario import Scenario
 from bench_critic.tracking.rundir import RunDir
 from bench_critic.tracking.schemas import CRITIC_MAP
@@ -62,7 +61,3 @@ def report(run_dir: str | Path) -> str:
     from bench_critic.reports.critics import write_critic_map_report
 
     return write_critic_map_report(run_dir)
-
-
-KINDS.register("critic_map", Kind(run, report, sections=("critic_map",)),
-               summary="a critic's error over the workspace by action direction (paper Fig. 5)")

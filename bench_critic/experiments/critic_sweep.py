@@ -22,7 +22,6 @@ from bench_critic.critics.registry import make_critic
 from bench_critic.critics.setup import critic_context, prepare
 from bench_critic.data.store import take_fraction
 from bench_critic.executors import Executor
-from bench_critic.experiments import KINDS, Kind
 from bench_critic.scenario import Scenario
 from bench_critic.seeding import int_seed
 from bench_critic.tracking.rundir import RunDir
@@ -116,7 +115,3 @@ def report(run_dir: str | Path) -> str:
     from bench_critic.reports.critics import write_critic_sweep_report
 
     return write_critic_sweep_report(run_dir)
-
-
-KINDS.register("critic_data_sweep", Kind(run, report, sections=("critic_sweep",)),
-               summary="critic error vs critic-data fraction, calibration (paper Fig. 3)")

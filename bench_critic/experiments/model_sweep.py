@@ -16,7 +16,6 @@ import pandas as pd
 
 from bench_critic.data.store import Collector, Dataset, data_key, split_episodes, take_fraction
 from bench_critic.executors import Executor
-from bench_critic.experiments import KINDS, Kind
 from bench_critic.models.classifier import roc_auc
 from bench_critic.models.evaluate import (
     baseline_predictions,
@@ -149,7 +148,3 @@ def report(run_dir: str | Path) -> str:
     from bench_critic.reports.model_sweep import write_model_sweep_report
 
     return write_model_sweep_report(run_dir)
-
-
-KINDS.register("model_data_sweep", Kind(run, report, sections=("model_sweep",)),
-               summary="model error vs training-data fraction (paper Fig. 2a)")

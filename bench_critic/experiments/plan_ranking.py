@@ -12,8 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from bench_critic.executors import Executor
-from bench_critic.experiments import KINDS, Kind
-from bench_critic.experiments.planning import check, plan_and_record, record
+from bench_critic.experiments.planning import plan_and_record
 from bench_critic.scenario import Scenario
 from bench_critic.tracking.rundir import RunDir
 
@@ -30,7 +29,3 @@ def report(run_dir: str | Path) -> str:
     from bench_critic.reports.ranking import write_ranking_report
 
     return write_ranking_report(run_dir)
-
-
-KINDS.register("plan_ranking", Kind(run, report, sections=("planning", "ranking"), check=check, record=record),
-               summary="score many plans with every critic, roll them out: how well each ranks them")

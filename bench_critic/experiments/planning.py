@@ -30,7 +30,6 @@ from bench_critic.data.episodes import STATE_NAMES
 from bench_critic.data.store import Dataset, data_key, split_episodes
 from bench_critic.evaluation.rollouts import roll_out
 from bench_critic.executors import Executor
-from bench_critic.experiments import KINDS, Kind
 from bench_critic.hand.spec import GEOMETRY_NAMES, POSE_NAMES
 from bench_critic.models.fitting import failure_classifier
 from bench_critic.planning.config import YARDSTICK, GoalSpec, PlanningConfig
@@ -38,6 +37,7 @@ from bench_critic.planning.costs import CriticEdges
 from bench_critic.planning.interfaces import make_cost, make_planner
 from bench_critic.planning.planner import Plan
 from bench_critic.planning.problem import Problem, ProblemError, Workspace
+from bench_critic.planning.reachability import require_reachable
 from bench_critic.scenario import Scenario
 from bench_critic.seeding import generator, stream
 from bench_critic.tracking.atomic import atomic_write_text
@@ -369,9 +369,13 @@ def report(run_dir: str | Path) -> str:
 
 
 def check(sc: Scenario, dataset: Dataset) -> None:
-    """The scenario's planning problems can be posed on the workspace its data visited (raises ProblemError)."""
-    build_problems(sc, dataset)
-
-
-KINDS.register("planning", Kind(run, report, sections=("planning",), check=check, record=record),
-               summary="plan with every variant and roll each plan out (paper Fig. 4, Table I)")
+    """The scenario's planning problems can be posed on the workspace its data visited, and each goal is connected
+    to the start through it (planning/reachability.py; raises ProblemError)."""
+    ws = sc.planning.workspace
+    for problem in build_problems(sc, dataset):
+        try:
+            require_reachable(problem)
+        except ProblemError as err:
+            raise ProblemError(f"scenario {sc.name!r}: {err}; the workspace estimate (planning.workspace: "
+                               f"{ws.cell_mm:g} mm cells visited at least {ws.min_visits} times) needs more data "
+                               "around the goal (data.episodes) or other settings") from None

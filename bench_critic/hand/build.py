@@ -14,8 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import pybullet as p
-
+from bench_critic.hand.bullet import pybullet as p
 from bench_critic.hand.params import HandParams
 
 MM = 1e-3

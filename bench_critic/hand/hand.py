@@ -15,18 +15,16 @@ averaged over the end of the control period.
 
 from __future__ import annotations
 
-import contextlib
 import enum
 import math
-import os
 import sys
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as p
-from pybullet_utils import bullet_client
 
 from bench_critic.hand.build import MM, Bodies, build_scene
+from bench_critic.hand.bullet import bullet_client, quiet
+from bench_critic.hand.bullet import pybullet as p
 from bench_critic.hand.config import HandConfig
 from bench_critic.hand.errors import GraspError
 from bench_critic.hand.params import HandParams, perturb
@@ -56,26 +54,6 @@ class Trajectory:
     actions: np.ndarray  # (T, 2) the actions executed (the sequence is cut at a failure)
     failure: Failure  # the failure that ended it, or NONE
     poses: np.ndarray | None = None  # (T + 1, len(POSE_NAMES)) the hand's pose at each state, when asked for
-
-
-@contextlib.contextmanager
-def _quiet_stdout():
-    """Silence file descriptor 1 (C-level prints) for the duration of the block."""
-    try:
-        fd = sys.stdout.fileno()
-    except (AttributeError, OSError, ValueError):  # captured streams without a descriptor
-        yield
-        return
-    sys.stdout.flush()
-    saved = os.dup(fd)
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, fd)
-        yield
-    finally:
-        os.dup2(saved, fd)
-        os.close(saved)
-        os.close(devnull)
 
 
 def check_action(action) -> np.ndarray:
@@ -112,7 +90,7 @@ class CompliantHand:
         else:
             self.hand_params = config.params
         self.params: HandParams = self.hand_params
-        with _quiet_stdout():  # pybullet's C code prints "argv[0]=" on every connect
+        with quiet(sys.stdout):  # pybullet's C code prints "argv[0]=" on every connect
             self._client = bullet_client.BulletClient(connection_mode=p.DIRECT)
         self._bodies: Bodies | None = None
         self._actuators = np.zeros(2)

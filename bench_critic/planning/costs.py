@@ -32,7 +32,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
-from bench_critic.critics.algorithm1 import make_queries
+from bench_critic.critics.samples import make_queries
 from bench_critic.planning.interfaces import COSTS, Branch, CostConfig
 
 

@@ -26,6 +26,7 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 import numpy as np
 
 from bench_critic.config_base import Strict
+from bench_critic.plan_names import DEFAULT_PLANNER
 from bench_critic.registry import Registry
 
 
@@ -94,7 +95,6 @@ class PlannerClass(Protocol):
 COSTS: Registry[CostClass] = Registry("cost", builtins=("bench_critic.planning.costs",))
 PLANNERS: Registry[PlannerClass] = Registry("planner", builtins=("bench_critic.planning.planner",
                                                                "bench_critic.planning.ompl_planner"))
-DEFAULT_PLANNER = "tree"
 
 
 def critic_mismatch(cost: str, has_critic: bool) -> str | None:

@@ -50,6 +50,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from bench_critic.config_base import PositiveFloat, PositiveInt
+from bench_critic.plan_names import NO_SOLUTION, SOLVED
 from bench_critic.planning.costs import path_length_mm
 from bench_critic.planning.geometry import obstacle_clearance
 from bench_critic.planning.interfaces import PLANNERS, Branch, Cost, PlannerConfig
@@ -340,7 +341,7 @@ class _Run:
         p, stats, n_h = self.p, self.stats, self.cost.n_history
         if path is None:
             empty = np.zeros((0, 2))
-            return Plan("no_solution", p.start[None].copy(), empty, empty, np.zeros(0, dtype=np.int64), np.zeros(0),
+            return Plan(NO_SOLUTION, p.start[None].copy(), empty, empty, np.zeros(0, dtype=np.int64), np.zeros(0),
                         float("nan"), float("nan"), stats)
         states, controls, durations = path.getStates(), path.getControls(), path.getControlDurations()
         rows, segs = [p.start[None]], []
@@ -360,7 +361,7 @@ class _Run:
             if inside.any():
                 break
         seg_a, seg_d = np.array([s[0] for s in segs]).reshape(-1, 2), np.array([s[1] for s in segs], dtype=np.int64)
-        return Plan("solved", np.concatenate(rows), np.repeat(seg_a, seg_d, axis=0), seg_a, seg_d,
+        return Plan(SOLVED, np.concatenate(rows), np.repeat(seg_a, seg_d, axis=0), seg_a, seg_d,
                     np.array([s[2] for s in segs]), cost, length, stats)
 
     def sst(self, ptc):

@@ -43,6 +43,7 @@ import numpy as np
 from pydantic import Field, model_serializer, model_validator
 
 from bench_critic.config_base import PositiveFloat, PositiveInt
+from bench_critic.plan_names import NO_SOLUTION, SOLVED
 from bench_critic.planning.costs import path_length_mm
 from bench_critic.planning.interfaces import PLANNERS, Branch, Cost, PlannerConfig
 from bench_critic.planning.problem import Problem
@@ -130,7 +131,7 @@ class Plan:
     """The best solution found: predicted states per step, actions per step, and its segments (and, from the tree
     planner, the tree it searched)."""
 
-    status: str  # "solved" | "no_solution"
+    status: str  # one of PLAN_STATUSES: SOLVED or NO_SOLUTION
     states: np.ndarray  # (T + 1, D) the model's prediction along the plan
     actions: np.ndarray  # (T, 2) one row per control step
     segment_actions: np.ndarray  # (S, 2)
@@ -143,7 +144,7 @@ class Plan:
 
     @property
     def solved(self) -> bool:
-        return self.status == "solved"
+        return self.status == SOLVED
 
     def step_edge_costs(self) -> np.ndarray:
         """Each step's edge cost (T,): a segment's cost repeated over its steps."""
@@ -380,7 +381,7 @@ class Planner:
         nodes = TreeNodes(tree.state[:tree.n, :2].copy(), tree.parent[:tree.n].copy(), tree.cost[:tree.n].copy())
         if node < 0:
             empty = np.zeros((0, 2))
-            return Plan("no_solution", self.problem.start[None].copy(), empty, empty, np.zeros(0, dtype=np.int64),
+            return Plan(NO_SOLUTION, self.problem.start[None].copy(), empty, empty, np.zeros(0, dtype=np.int64),
                         np.zeros(0), float("nan"), float("nan"), stats, nodes)
         chain = []
         while node > 0:
@@ -390,6 +391,6 @@ class Planner:
         states = [self.problem.start[None]] + [tree.edge_states[i][1:] for i in chain]
         seg_a = tree.action[chain].copy()
         seg_d = tree.duration[chain].copy()
-        return Plan("solved", np.concatenate(states), np.repeat(seg_a, seg_d, axis=0), seg_a, seg_d,
+        return Plan(SOLVED, np.concatenate(states), np.repeat(seg_a, seg_d, axis=0), seg_a, seg_d,
                     tree.edge_cost[chain].copy(), float(tree.cost[chain[-1]]), float(tree.length[chain[-1]]), stats,
                     nodes)

@@ -5,11 +5,14 @@ drawn per node and a screened obstacle-clearance test -- each laid out so a roun
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from bench_critic.planning.geometry import Circle, Obstacle, Polygon, obstacle_clearance
+
+if TYPE_CHECKING:  # imported by the first search: describing the planners (the registry) needs no scipy
+    from scipy.spatial import cKDTree
 
 # What the screen's bound gives away to rounding (mm): far above the error of distances of a few hundred mm.
 _SCREEN_SLACK_MM = 1e-6
@@ -57,6 +60,8 @@ class NearIndex:
 
     def _refresh(self, n: int) -> None:
         if n - self.built > max(128, self.built // 4):
+            from scipy.spatial import cKDTree
+
             self.tree = cKDTree(self.points[:n])
             self.built = n
 

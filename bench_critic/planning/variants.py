@@ -20,18 +20,14 @@ from pydantic import Field, SerializeAsAny, model_serializer, model_validator
 
 from bench_critic.config_base import Strict
 from bench_critic.critics.registry import CRITICS
+from bench_critic.plan_names import STANDARD, shorthand
 from bench_critic.planning.interfaces import COSTS, CostConfig, critic_mismatch
-
-STANDARD = "STANDARD"  # the baseline every report compares with
-_SHORT_COSTS = {"baseline": "path_length", "critic": "moving_average"}
 
 
 def expand(name: str) -> dict:
-    """The variant a shorthand name stands for."""
-    if name == STANDARD:
-        return {"name": name, "cost": {"name": _SHORT_COSTS["baseline"]}, "critic": None}
-    if name in CRITICS:
-        return {"name": name, "cost": {"name": _SHORT_COSTS["critic"]}, "critic": name}
+    """The variant a shorthand name stands for (:func:`bench_critic.plan_names.shorthand`), if it is one."""
+    if name == STANDARD or name in CRITICS:
+        return shorthand(name)
     raise ValueError(f"unknown variant {name!r}: expected {STANDARD}, a registered critic "
                      f"({', '.join(CRITICS.names())}) or a mapping with name, cost and critic")
 

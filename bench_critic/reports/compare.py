@@ -17,8 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bench_critic.planning.interfaces import DEFAULT_PLANNER
-from bench_critic.planning.variants import VariantSpec
+from bench_critic.plan_names import DEFAULT_PLANNER, SOLVED, shorthand
 from bench_critic.reports.common import fmt_interval, fmt_number
 from bench_critic.reports.intervals import bootstrap_mean_ci
 from bench_critic.reports.planning_stats import paired_comparison
@@ -35,11 +34,13 @@ COLUMNS = [*KEYS, "run", "plans", "solved", "rollouts", "success_pct", "success_
 
 
 def _variant_keys(resolved: dict) -> dict[str, tuple[str, str]]:
-    """variant name -> (cost name, critic or '') from a resolved scenario."""
+    """variant name -> (cost name, critic or '') from a resolved scenario as its manifest stores it: a shorthand
+    name, or the variant's name, cost and critic (read as stored: no registry is asked)."""
     out = {}
     for v in resolved["planning"]["variants"]:
-        spec = VariantSpec.model_validate(v)
-        out[spec.name] = (spec.cost.name, spec.critic or "")
+        spec = shorthand(v) if isinstance(v, str) else v
+        cost = spec["cost"]
+        out[spec["name"]] = (cost if isinstance(cost, str) else cost["name"], spec.get("critic") or "")
     return out
 
 
@@ -65,7 +66,7 @@ def run_rows(run_dir: str | Path) -> list[dict]:
             "commit": str((manifest.get("git") or {}).get("commit") or "")[:8], "run": str(run_dir)}
     rows = []
     for variant, p in plans.groupby("variant", sort=False):
-        solved = p[p["status"] == "solved"]
+        solved = p[p["status"] == SOLVED]
         r = rollouts[rollouts["plan_id"].isin(p["plan_id"])]
         per_plan = 100 * p["plan_id"].map(rate).fillna(0.0).to_numpy(float)
         mean, lo, hi, _ = bootstrap_mean_ci(per_plan, seed=seed)

@@ -11,9 +11,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from bench_critic.planning.problem import Workspace  # noqa: E402
 from bench_critic.reports.common import save_fig  # noqa: E402
 from bench_critic.seeding import generator  # noqa: E402
+from bench_critic.workspace import Workspace  # noqa: E402
 
 
 def _region_outline(ax, table: pd.DataFrame, cell_mm: float = 1.0, min_visits: int = 20) -> None:

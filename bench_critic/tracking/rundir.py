@@ -7,7 +7,9 @@ status that is set to ``complete`` last -- and the run's tables, figures and rep
 Work is split into cells (a sweep point, a plan and its rollouts); ``map_cells`` stores each cell's result
 atomically under ``cells/`` as it arrives, so ``RunDir.resume`` continues a killed run without
 recomputing finished cells. Every result goes through the same JSON round trip whether it was computed
-now or read back, so a resumed run's tables equal an uninterrupted run's.
+now or read back, so a resumed run's tables equal an uninterrupted run's. A run killed during its data
+collection has no directory yet (``holds_run`` says so): ``--resume`` starts it, and the episodes collected
+before the kill come from the artifact cache, where each was stored as it finished.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from bench_critic.scenario import Scenario
-from bench_critic.tracking.atomic import atomic_write_json, atomic_write_text
+from bench_critic.tracking.atomic import TMP_SUFFIX, atomic_write_json, atomic_write_text, remove_stale_temporaries
 from bench_critic.tracking.provenance import provenance
 
 MANIFEST = "manifest.json"
@@ -48,6 +50,7 @@ class RunDir:
         path.mkdir(parents=True, exist_ok=True)
         shutil.rmtree(path / "cells", ignore_errors=True)  # a fresh run into an old directory reuses nothing
         (path / "instrument.json").unlink(missing_ok=True)
+        _remove_temporaries(path)
         self._write()
 
     @classmethod
@@ -62,15 +65,12 @@ class RunDir:
     def resume(cls, path: str | Path, scenario: Scenario, command: str) -> RunDir:
         """Continue the run in ``path``: same scenario (hash) required; finished cells are kept."""
         path = Path(path)
-        old = read_manifest(path)
-        if old.get("hash") != scenario.digest() or old.get("profile") != scenario.profile:
-            raise ValueError(f"{path}: cannot resume: the run was made from scenario {old.get('scenario')!r} "
-                             f"(profile {old.get('profile')!r}, hash {old.get('hash')}), not {scenario.name!r} "
-                             f"(profile {scenario.profile!r}, hash {scenario.digest()})")
+        old = _same_scenario(path, read_manifest(path), scenario)
         run = cls.__new__(cls)
         run.path = path
         run.manifest = {**old, **provenance(), "status": "running", "command": command,
                         "resumed_utc": [*old.get("resumed_utc", []), _utc()]}
+        _remove_temporaries(path)  # what a killed writer left half-written
         run._write()
         return run
 
@@ -125,6 +125,32 @@ class RunDir:
         self._write()
 
 
+def holds_run(path: str | Path, scenario: Scenario) -> bool:
+    """Whether ``path`` holds a run of ``scenario`` for ``--resume`` to continue; False where no run directory was
+    made there yet (a run killed during its data collection, before its directory existed).
+
+    Raises:
+        ValueError: ``path`` holds another scenario's run, or files but no manifest (it is no run directory).
+    """
+    path = Path(path)
+    if not (path / MANIFEST).exists():
+        if path.is_dir() and any(not p.name.endswith(TMP_SUFFIX) for p in path.iterdir()):
+            raise ValueError(f"{path}: holds no {MANIFEST}, so it is no run directory to resume; give a run's "
+                             "directory, or a new one")
+        return False
+    _same_scenario(path, read_manifest(path), scenario)
+    return True
+
+
+def _same_scenario(path: Path, manifest: dict, scenario: Scenario) -> dict:
+    """``manifest`` (of the run in ``path``), if that run was made from ``scenario`` (same hash and profile)."""
+    if manifest.get("hash") != scenario.digest() or manifest.get("profile") != scenario.profile:
+        raise ValueError(f"{path}: cannot resume: the run was made from scenario {manifest.get('scenario')!r} "
+                         f"(profile {manifest.get('profile')!r}, hash {manifest.get('hash')}), not {scenario.name!r} "
+                         f"(profile {scenario.profile!r}, hash {scenario.digest()})")
+    return manifest
+
+
 def read_manifest(run_dir: str | Path) -> dict:
     """The manifest of a run directory (ValueError if it has none)."""
     path = Path(run_dir) / MANIFEST
@@ -132,6 +158,13 @@ def read_manifest(run_dir: str | Path) -> dict:
         return json.loads(path.read_text())
     except (OSError, ValueError) as err:
         raise ValueError(f"{path}: not a run directory's manifest ({err})") from None
+
+
+def _remove_temporaries(path: Path) -> None:
+    """Remove the temporary files killed writers left in a run directory and its cell stores."""
+    for directory in [path, *(path / "cells").glob("*")]:
+        if directory.is_dir():
+            remove_stale_temporaries(directory)
 
 
 def _plain(obj):

@@ -21,6 +21,7 @@ import pandas as pd
 from pandas.api import types as ptypes
 
 from bench_critic.hand.spec import GEOMETRY_NAMES, POSE_NAMES
+from bench_critic.plan_names import PLAN_STATUSES  # a plan's status, as the planners spell it
 
 # How a rollout ends (evaluation/rollouts.py decides): reached the goal, or the first failure.
 OUTCOMES = ("success", "collision", "drop", "overload", "limit", "missed_goal")
@@ -29,8 +30,6 @@ FAILURES: tuple[str, ...] = tuple(o for o in OUTCOMES if o != "success")
 """The rollout outcomes that are failures, in the order of ``OUTCOMES``."""
 PATH_KINDS = ("plan", "rollout")
 """A path row's ``kind``: a step of the planned path or of one of its rollouts."""
-PLAN_STATUSES = ("solved", "no_solution")
-"""A plan's ``status`` (:class:`bench_critic.planning.planner.Plan`)."""
 MAP_DIRECTIONS = ("up", "down", "left", "right")
 """The action directions of the critic map (the keys of ``experiments.critic_map.DIRECTIONS``), in figure order."""
 SPLITS = ("train", "test")
