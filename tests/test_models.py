@@ -149,7 +149,9 @@ def test_failure_classifier_ranks_failures_above_regular_transitions(data, quick
     s, a, _ = test.arrays()
     labels = test.table["fail_label"].to_numpy()
     auc = roc_auc(clf.prob(s, a), labels)
-    assert auc > 0.7
+    # Chance is 0.5. Over classifiers of 12 training seeds (a far larger change than another CPU's rounding) the
+    # held-out AUC was 0.74-0.97 (78 failures among 11,493 transitions): 0.65 holds on any machine's weights.
+    assert auc > 0.65
     loaded = FailureClassifier.load(next(p.parent for p in tmp_path.rglob("model.json")))
     assert np.array_equal(loaded.prob(s[:50], a[:50]), clf.prob(s[:50], a[:50]))
 
