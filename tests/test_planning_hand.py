@@ -86,8 +86,8 @@ def test_the_readme_main_command_makes_a_complete_run(quick_cache, quick_data, t
     solved = plans[plans["status"] == "solved"]
     assert len(solved) >= 1
     assert len(rollouts) == cfg.rollouts * len(solved) and rollouts["outcome"].isin(OUTCOMES).all()
-    # The README's main job shows planning that works on the default (padded) hand: some rollouts reach the goal.
-    assert rollouts["success"].astype(bool).any(), rollouts.groupby("variant")["outcome"].value_counts()
+    # Whether the main job's rollouts reach the goal depends on the plans, so on the weights this machine trained: it
+    # is checked over seeds 1-10 (tests/test_quick_seeds.py, slow), not here on one seed.
     assert set(rollouts["plan_id"]) == set(solved["plan_id"])
     # Paired design: every variant plans with the same seeds.
     assert all(sorted(g) == list(range(cfg.seeds)) for _, g in plans.groupby("variant")["plan_seed"])
