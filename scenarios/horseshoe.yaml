@@ -59,8 +59,12 @@ hands:
       clearance_mm: 0.5
 profiles:
   quick:
+    # The README's main job, sized to work for any root seed (scripts/quick_seeds.py; results/quick-seeds/: over
+    # seeds 1-10 every variant solves >= 87 % of its plans and some variant reaches the goal in 9 of the 10). At
+    # 64 episodes the 2 mm workspace missed the cells above the horseshoe's mouth for some seeds (8, 1000: the
+    # goal cut off from the start, which the run now refuses before planning); 128 connect it for each of them.
     data:
-      episodes: 64
+      episodes: 128
       max_steps: 400
     critics:
       samples: 1500
@@ -71,11 +75,19 @@ profiles:
       mc_dropout: {passes: 8}
     planning:
       variants: [STANDARD, CRITIC, H-CRITIC]
-      seeds: 2
+      # Three plans per variant: with two, some variant reached the goal in 8 of seeds 1-10 (not in 4 and 7), at the
+      # criterion's edge; the third plan reaches it in seed 7 too, for a third more planning time.
+      seeds: 3
       rollouts: 5
       workspace: {cell_mm: 2.0, min_visits: 3}
+      # The failure classifier learns from the ~65-105 failing transitions of these episodes: at 0.5 it refused
+      # 12-42 % of the held-out episodes' transitions above the horseshoe (y > -88 mm, none failing), walling off
+      # the way over it (seeds 2 and 7 solved nothing); at 0.8 it refuses 0-19 % of them and still flags 42-86 %
+      # of the failing transitions (0.5: 76-97 %).
+      failure_threshold: 0.8
+      # The first solution came after 200-3,900 iterations (seeds 1-10); at 1,500 most plans had none.
       planner:
-        iterations: 1500
+        iterations: 4000
   paper:
     # The paper's simulated data: 1,631,225 transitions over 719 episodes (2,269 steps each on
     # average). Our hand's random episodes end sooner (~320 steps at the default cap), so this profile

@@ -129,10 +129,14 @@ def _markdown(table: pd.DataFrame, crit: dict, meta: dict) -> str:
               f"Time per run (s, median [min, max] over the seeds): whole run {_spread(times['run_wall_s'])}, "
               f"collection {_spread(times['collect_s'])}, models and critics {_spread(times['prepare_s'])}, "
               f"planning and rollouts {_spread(times['plan_s'])}.", "",
-              "What this does not show: two plans and five rollouts per variant and seed tell whether the main job "
-              "works, not which variant is better (the default profile's twenty plans per variant are for that); "
+              f"What this does not show: {meta['plans']} plans and {meta['rollouts']} rollouts per variant and seed "
+              "tell whether the main job works, not which variant is better (the default profile's twenty plans per variant are for that); "
               "times were measured on a machine shared with other jobs and vary with its load.", ""]
     return "\n".join(lines)
+
+
+def _count(n: int) -> str:
+    return {1: "one", 2: "two", 3: "three", 4: "four", 5: "five", 10: "ten"}.get(n, str(n))
 
 
 def _spread(values: pd.Series) -> str:
@@ -175,7 +179,8 @@ def main(argv: list[str] | None = None) -> int:
     machine = (f"{host['cpu']}, {host['cores']} cores ({host['os']}); load average (1, 5, 15 min) before and after "
                f"the runs: {load}{'; ' + args.machine_note if args.machine_note else ''}")
     sets = "".join(f" --set {s}" for s in args.set)
-    meta = {"seeds": args.seeds, "git": git_state(ROOT), "machine": machine,
+    meta = {"seeds": args.seeds, "plans": _count(cfg.seeds * len(cfg.goals)), "rollouts": _count(cfg.rollouts),
+            "git": git_state(ROOT), "machine": machine,
             "date": datetime.now(UTC).strftime("%Y-%m-%d %H:%M"), "wall_s": time.perf_counter() - start,
             "command": " ".join(["python scripts/quick_seeds.py", *(argv if argv is not None else sys.argv[1:])]),
             "run_command": f"bench-critic run scenarios/horseshoe.yaml --profile quick --set seed=N{sets} "

@@ -3,22 +3,44 @@ from pathlib import Path
 import pytest
 import torch
 
+from bench_critic.config_base import deep_merge
 from bench_critic.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "scenarios"
 
+# The quick horseshoe as the suite runs it: the data, planning budget and classifier threshold at which every margin
+# of the suite's trained-model tests was measured (64 episodes, two plans per variant of 1,500 iterations, failure
+# threshold 0.5). The shipped quick profile -- the README's main job -- is sized to work for any root seed instead
+# (results/quick-seeds/: twice the data, 4,000 iterations, three plans, threshold 0.8); the suite pins its own sizes
+# so that neither its run time nor its measured margins move with the main job's.
+SUITE_QUICK = {"data": {"episodes": 64},
+               "planning": {"seeds": 2, "failure_threshold": 0.5, "planner": {"iterations": 1500}}}
+SUITE_QUICK_SETS = ["data.episodes=64", "planning.seeds=2", "planning.failure_threshold=0.5",
+                    "planning.planner.iterations=1500"]
+
+
+def suite_quick(overrides: dict | None = None, **kwargs):
+    """The shipped horseshoe at its quick profile with the suite's sizes (``SUITE_QUICK``) and ``overrides``."""
+    return load_scenario(SCENARIOS / "horseshoe.yaml", "quick", overrides=deep_merge(SUITE_QUICK, overrides or {}),
+                         **kwargs)
+
+
+def suite_quick_args() -> list[str]:
+    """``SUITE_QUICK`` as the command line's ``--set`` arguments."""
+    return [arg for s in SUITE_QUICK_SETS for arg in ("--set", s)]
+
 
 @pytest.fixture(scope="session")
 def quick_scenario():
-    """The shipped horseshoe scenario at its quick profile."""
-    return load_scenario(SCENARIOS / "horseshoe.yaml", "quick")
+    """The shipped horseshoe scenario at its quick profile, with the suite's sizes."""
+    return suite_quick()
 
 
 @pytest.fixture(scope="session")
 def tiny_scenario():
     """The shipped scenario shrunk to a few short episodes (the shipped file is what gets tested)."""
-    return load_scenario(SCENARIOS / "horseshoe.yaml", "quick", overrides={"data": {"episodes": 4, "max_steps": 60}})
+    return suite_quick({"data": {"episodes": 4, "max_steps": 60}})
 
 
 @pytest.fixture(scope="session")

@@ -134,7 +134,8 @@ def test_set_overrides_are_validated_hashed_and_recorded(tmp_path, capsys):
     sc = load_scenario(HORSESHOE, "quick", sets=["planning.seeds=7", "planning.goals.0.radius=3.0"])
     assert (sc.planning.seeds, sc.planning.goals[0].radius) == (7, 3.0)
     assert sc.digest() != base.digest()
-    assert load_scenario(HORSESHOE, "quick", sets=["planning.seeds=2"]).digest() == base.digest()  # quick's own
+    own = f"planning.seeds={base.planning.seeds}"  # quick's own value: the same scenario
+    assert load_scenario(HORSESHOE, "quick", sets=[own]).digest() == base.digest()
     with pytest.raises(ScenarioError, match=r"--set planning.seeds=many.*\n  planning.seeds: Input should be"):
         load_scenario(HORSESHOE, "quick", sets=["planning.seeds=many"])
     for bad, expected in [("planning.seeds", "expected dotted.key=value"),

@@ -19,7 +19,7 @@ from bench_critic.planning.ompl_planner import OmplRRTConfig, OmplSSTConfig
 from bench_critic.planning.problem import Problem, Workspace
 from bench_critic.scenario import ScenarioError, load_scenario
 
-from conftest import SCENARIOS, run_in_pool
+from conftest import SCENARIOS, run_in_pool, suite_quick
 from test_planner import CLEARANCE, GOAL, GOAL_R, OBSTACLE, OPTIMUM, START, HalfPlaneCritic, SingleIntegrator, problem
 
 needs_ompl = pytest.mark.skipif(importlib.util.find_spec("ompl") is None, reason="needs the ompl extra")
@@ -215,7 +215,7 @@ def test_a_planning_run_plans_rolls_out_and_reports_with_ompl(quick_cache, quick
     from bench_critic.tracking.tables import read_table
 
     goal = {"center": [0.0, -95.0], "radius": 1.5, "success_radius": 4.0}
-    sc = load_scenario(SCENARIOS / "horseshoe.yaml", "quick", overrides={"planning": {
+    sc = suite_quick({"planning": {
         "variants": ["STANDARD"], "seeds": 1, "rollouts": 2, "goals": [goal],
         "planner": {"name": "ompl-rrt", "iterations": 6000}}})  # RRT stops at its first solution: measured after
     # 31-880 iterations over models of 4 training seeds x 3 plan seeds, so this budget holds on any CPU's model

@@ -21,7 +21,7 @@ from bench_critic.tracking.rundir import read_manifest
 from bench_critic.tracking.schemas import OUTCOMES
 from bench_critic.tracking.tables import read_table
 
-from conftest import SCENARIOS
+from conftest import SCENARIOS, suite_quick, suite_quick_args
 
 
 @pytest.fixture(scope="module")
@@ -69,14 +69,14 @@ def test_rollout_outcomes_and_tracking_error(hand_problem):
 
 
 def test_the_readme_main_command_makes_a_complete_run(quick_cache, quick_data, tmp_path, capsys):
-    """`bench-critic run scenarios/horseshoe.yaml --profile quick` (the README's main command, into this
-    session's cache): one row per plan and per rollout, a report, a recording, a complete manifest."""
+    """`bench-critic run scenarios/horseshoe.yaml --profile quick` (the README's main command, at the suite's sizes
+    and into this session's cache): one row per plan and per rollout, a report, a recording, a complete manifest."""
     out = tmp_path / "run"
-    code = main(["run", str(SCENARIOS / "horseshoe.yaml"), "--profile", "quick", "--no-progress", "--out", str(out),
-                 "--cache-dir", str(quick_cache)])
+    code = main(["run", str(SCENARIOS / "horseshoe.yaml"), "--profile", "quick", *suite_quick_args(), "--no-progress",
+                 "--out", str(out), "--cache-dir", str(quick_cache)])
     assert code == 0
     assert "Table I" in capsys.readouterr().out or (out / "report.md").is_file()
-    sc = load_scenario(SCENARIOS / "horseshoe.yaml", "quick")
+    sc = suite_quick()
     cfg = sc.planning
     problems = build_problems(sc, quick_data[0])
     assert len(problems) == 1 and len(problems[0].obstacles) == 1
@@ -148,13 +148,13 @@ def test_the_quick_horseshoe_runs_on_the_rigid_palm_hand_too(tmp_path):
     """Every shipped scenario runs on either registered hand: the first (rigid-palm) hand, selected with
     --hand, collects its own data, plans and rolls out through the same pipeline."""
     out = tmp_path / "rigid"
-    code = main(["run", str(SCENARIOS / "horseshoe.yaml"), "--profile", "quick", "--hand", "rigid-palm",
-                 "--no-progress", "--out", str(out), "--cache-dir", str(tmp_path / "cache")])
+    code = main(["run", str(SCENARIOS / "horseshoe.yaml"), "--profile", "quick", *suite_quick_args(),
+                 "--hand", "rigid-palm", "--no-progress", "--out", str(out), "--cache-dir", str(tmp_path / "cache")])
     assert code == 0
     manifest = read_manifest(out)
     assert manifest["resolved"]["hand"]["model"] == "rigid-palm"
     assert manifest["resolved"]["hand"]["params"]["palm_pad"] is False
     plans = read_table(out / "plans")
-    sc = load_scenario(SCENARIOS / "horseshoe.yaml", "quick", hand="rigid-palm")
+    sc = suite_quick(hand="rigid-palm")
     assert len(plans) == len(sc.planning.variants) * sc.planning.seeds
     assert (out / "report.md").is_file()

@@ -20,7 +20,7 @@ from bench_critic.registry import PLUGINS_ENV, Lazy, Registry, RegistryError, lo
 from bench_critic.scenario import ScenarioError, load_scenario
 from bench_critic.tracking.tables import read_table
 
-from conftest import SCENARIOS, run_in_pool
+from conftest import SCENARIOS, run_in_pool, suite_quick
 from test_cli_collect import bench_critic
 
 TOY = "toy_components"
@@ -36,7 +36,7 @@ def toy_plugin(monkeypatch):
 
 
 def toy_scenario(**planning):
-    return load_scenario(SCENARIOS / "horseshoe.yaml", "quick", overrides={
+    return suite_quick({
         "planning": {"variants": VARIANTS, **planning}, "critics": {"options": {"TOY": {"mm_per_step": 0.1}}}})
 
 

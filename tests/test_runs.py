@@ -16,7 +16,7 @@ from bench_critic.tracking.atomic import TMP_SUFFIX
 from bench_critic.tracking.rundir import RunDir, holds_run, read_manifest
 from bench_critic.tracking.tables import read_table
 
-from conftest import SCENARIOS
+from conftest import SCENARIOS, suite_quick
 
 # Wall-clock figures differ between any two runs; everything else must not.
 TIMING = ["plan_time_s", "nodes_per_s", "time_to_first_s", "best_cost_trace"]
@@ -25,7 +25,7 @@ TINY = {"planning": {"variants": ["STANDARD", "CRITIC"], "seeds": 2, "rollouts":
 
 @pytest.fixture(scope="module")
 def tiny_planning():
-    return load_scenario(SCENARIOS / "horseshoe.yaml", "quick", overrides=TINY)
+    return suite_quick(TINY)
 
 
 class Killed(Exception):
