@@ -122,7 +122,7 @@ def _cmd_collect(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     import time
 
-    from bench_critic.data.store import Collector
+    from bench_critic.data.store import Collector, reusing
     from bench_critic.evaluation.instrument import measure, read_instrument, write_instrument
     from bench_critic.experiments import get_kind
     from bench_critic.tracking.rundir import RunDir
@@ -153,7 +153,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if read_instrument(run_dir.path) is None:  # the system under test, measured beside every result
             with run_dir.stage("instrument"):
                 write_instrument(run_dir.path, measure(sc, dataset, collector.key, args.cache_dir))
-        kind.run(sc, run_dir, args.cache_dir, executor, progress)
+        with reusing(dataset):  # the kind's stages take these data, not a second read of the files
+            kind.run(sc, run_dir, args.cache_dir, executor, progress)
     except KeyboardInterrupt:
         if run_dir is not None:
             run_dir.fail("interrupted", "interrupted by the user")

@@ -119,6 +119,7 @@ def cmd_cache(args: argparse.Namespace) -> int:
         return 1 if bad else 0
     removed = cache.gc(root, args.older_than_days, args.dry_run)
     for entry, why in removed:
-        print(f"{'would remove' if args.dry_run else 'removed'} {entry.kind}/{entry.key} ({why})")
-    print(f"{len(removed)} entries {'to remove' if args.dry_run else 'removed'}")
+        where = entry.path.relative_to(root) if entry.path.is_relative_to(root) else entry.path
+        print(f"{'would remove' if args.dry_run else 'removed'} {where} ({why})")
+    print(f"{len(removed)} {'to remove' if args.dry_run else 'removed'}")
     return 0

@@ -66,13 +66,17 @@ def _module_level_imports(tree: ast.AST, types: bool) -> list[str]:
     return found
 
 
-def import_graph() -> dict[str, list[tuple[str, list[str]]]]:
-    """module -> [(imported bench_critic module, names imported from it)]."""
+def import_graph(types: bool = False) -> dict[str, list[tuple[str, list[str]]]]:
+    """module -> [(imported bench_critic module, names imported from it)]; with ``types`` also the imports under
+    ``if TYPE_CHECKING:``."""
     mods = modules()
     graph = {}
     for name, path in mods.items():
         edges = []
-        for node in _runtime_imports(ast.parse(path.read_text())):
+        tree = ast.parse(path.read_text())
+        found = [n for n in ast.walk(tree) if isinstance(n, ast.Import | ast.ImportFrom)] if types else \
+            _runtime_imports(tree)
+        for node in found:
             if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("bench_critic"):
                 edges.append((node.module, [a.name for a in node.names]))
             elif isinstance(node, ast.Import):
@@ -119,8 +123,9 @@ def find_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
 
 def test_the_import_graph_has_no_circles():
     assert find_cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c", "a"]]  # it finds one
-    graph = {m: {t for t, _ in edges if t in modules() and t != m} for m, edges in import_graph().items()}
-    assert find_cycles(graph) == []
+    for types in (False, True):  # not even a circle of imports for type annotations only
+        graph = {m: {t for t, _ in edges if t in modules() and t != m} for m, edges in import_graph(types).items()}
+        assert find_cycles(graph) == [], f"with type-only imports: {types}"
 
 
 def test_the_planner_sees_only_learned_models():

@@ -6,7 +6,8 @@ from scipy.stats import spearmanr
 
 from bench_critic.critics.algorithm1 import TARGETS, generate
 from bench_critic.critics.config import CriticsConfig
-from bench_critic.critics.registry import CRITICS, Critic, CriticContext, make_critic
+from bench_critic.critics.context import CriticContext, make_critic
+from bench_critic.critics.registry import CRITICS, Critic
 from bench_critic.models.config import ModelsConfig
 from bench_critic.models.fitting import transition_model
 from bench_critic.tracking.tables import read_table

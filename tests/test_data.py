@@ -6,7 +6,7 @@ import pytest
 
 from bench_critic.data.episodes import COLUMNS, EpisodeTask, episode_table, run_episode
 from bench_critic.data.policy import PolicyConfig, random_actions
-from bench_critic.data.store import Collector, data_key, split_episodes, take_fraction
+from bench_critic.data.store import Collector, data_key, reusing, split_episodes, take_fraction
 from bench_critic.executors import LocalExecutor, make_executor
 from bench_critic.hand.hand import Failure
 from bench_critic.tracking.atomic import atomic_write, atomic_write_json
@@ -76,6 +76,34 @@ def test_collection_is_identical_with_one_or_two_workers(tiny_scenario, tmp_path
     pd.testing.assert_frame_equal(serial.table, parallel.table)
     assert serial.table["episode"].nunique() == tiny_scenario.data.episodes
     assert serial.meta["sha256"] == parallel.meta["sha256"]
+
+
+def test_a_run_reads_its_dataset_once(tiny_scenario, tmp_path, monkeypatch):
+    """Inside ``reusing(dataset)`` (a run's stages, after its collection) a collector of the same key takes the
+    dataset in hand: no file is read, even where the files are gone; another key, or outside the block, reads."""
+    import bench_critic.data.store as store
+
+    first = Collector(tiny_scenario, tmp_path).collect()
+    reads = []
+    monkeypatch.setattr(store, "read_checked_table", lambda path: reads.append(path) or pq_read(path))
+    table_path, meta_path = Collector(tiny_scenario, tmp_path).dataset_paths()
+    with reusing(first):
+        table_path.rename(table_path.with_suffix(".moved"))
+        inside = Collector(tiny_scenario, tmp_path)
+        got = inside.collect()
+        assert got.table is first.table and got.meta == first.meta and inside.stats["episodes_run"] == 0
+        assert reads == []
+        other = tiny_scenario.model_copy(update={"seed": tiny_scenario.seed + 1})
+        assert Collector(other, tmp_path).load_complete() is None  # another key: its own (absent) files
+    table_path.with_suffix(".moved").rename(table_path)
+    after = Collector(tiny_scenario, tmp_path).load_complete()
+    assert reads == [table_path] and after.table.equals(first.table) and after.table is not first.table
+
+
+def pq_read(path):
+    import pyarrow.parquet as pq
+
+    return pq.read_table(path)
 
 
 def test_collection_resumes_and_rebuilds_corrupt_files(tiny_scenario, tmp_path):

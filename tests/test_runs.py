@@ -165,17 +165,26 @@ def test_cli_list_and_cache_commands(quick_cache, quick_data, capsys):
 def test_cache_verify_and_gc_find_a_corrupt_entry(tiny_scenario, tmp_path, capsys):
     from bench_critic.data.store import Collector
 
-    Collector(tiny_scenario, tmp_path).collect()
+    first = Collector(tiny_scenario, tmp_path).collect()
     episode = next((tmp_path / "episodes").rglob("ep_000001.parquet"))
+    intact = sorted(p.name for p in episode.parent.glob("ep_*.parquet") if p != episode)
     episode.write_bytes(episode.read_bytes()[:-40])  # a torn write
     assert main(["cache", "verify", "--cache-dir", str(tmp_path)]) == 1
     assert "ep_000001.parquet: corrupt or partial" in capsys.readouterr().out
     assert main(["cache", "gc", "--dry-run", "--cache-dir", str(tmp_path)]) == 0
-    assert episode.exists()
+    assert episode.exists() and "would remove episodes/" in capsys.readouterr().out
     assert main(["cache", "gc", "--cache-dir", str(tmp_path)]) == 0
-    assert not episode.parent.exists()
-    again = Collector(tiny_scenario, tmp_path).collect()  # rebuilt on demand
-    assert again.table["episode"].nunique() == tiny_scenario.data.episodes
+    out = capsys.readouterr().out
+    assert f"removed {episode.relative_to(tmp_path)} (ep_000001.parquet: corrupt or partial)" in out, out
+    # Only the damaged episode goes: the intact ones and the consolidated table stay, and the next collection
+    # reruns that one episode and gives the same data.
+    assert not episode.exists() and sorted(p.name for p in episode.parent.glob("ep_*.parquet")) == intact
+    again = Collector(tiny_scenario, tmp_path)
+    assert again.collect().table.equals(first.table) and again.stats["episodes_run"] == 0  # the table was intact
+    (next(episode.parent.glob("dataset-*.json"))).unlink()  # now consolidated from the episode files again
+    rebuilt = Collector(tiny_scenario, tmp_path)
+    assert rebuilt.collect().table.equals(first.table) and rebuilt.stats["episodes_run"] == 1
+    assert main(["cache", "verify", "--cache-dir", str(tmp_path)]) == 0
 
 
 @pytest.mark.ray

@@ -11,7 +11,8 @@ from typing import Literal
 import numpy as np
 
 from bench_critic.config_base import PositiveFloat
-from bench_critic.critics.registry import CRITICS, CriticContext, CriticOptions
+from bench_critic.critics.context import CriticContext
+from bench_critic.critics.registry import CRITICS, CriticOptions
 from bench_critic.planning.interfaces import COSTS, Branch, CostConfig
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bench_critic.critics.registry import CriticContext
+from bench_critic.critics.context import CriticContext
 from bench_critic.models.transition import TransitionModel
 
 

@@ -6,6 +6,7 @@ import gpytorch
 import numpy as np
 import torch
 
+from bench_critic.critics.context import CriticContext
 from bench_critic.critics.gp_model import (
     FAR_QUANTILE,
     GP_CHUNK,
@@ -16,7 +17,6 @@ from bench_critic.critics.gp_model import (
     fit_on_subsample,
     fixed_model,
 )
-from bench_critic.critics.registry import CriticContext
 
 
 class ExactGPCritic:

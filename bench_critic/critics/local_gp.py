@@ -14,6 +14,7 @@ import gpytorch
 import numpy as np
 import torch
 
+from bench_critic.critics.context import CriticContext
 from bench_critic.critics.gp_model import (
     GP_CHUNK,
     GPCritic,
@@ -28,7 +29,6 @@ from bench_critic.critics.gp_model import (
 )
 from bench_critic.critics.neighbours import NearestNeighbours, NeighbourIndex
 from bench_critic.critics.options import LocalGPOptions, RepairedOptions
-from bench_critic.critics.registry import CriticContext
 from bench_critic.standardize import Standardizer
 
 Metric = Literal["standardized", "kernel"]

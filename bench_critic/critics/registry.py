@@ -10,37 +10,34 @@ A critic registers itself in its own module with a builder and, if it takes sett
         scale: float = 1.0
 
     @CRITICS.register("TOY", config=ToyOptions)
-    def build_toy(ctx: CriticContext, options: ToyOptions) -> Critic: ...
+    def build_toy(ctx: CriticContext, options: ToyOptions) -> Critic: ...   # ctx: critics/context.py
 
 Its name then names a critic study column, a planning variant (the paper's moving-average cost on it) and
 a ``critics.options.TOY`` section of a scenario, validated by ``ToyOptions``.
 
 The built-in critics are registered here, by reference (:class:`~bench_critic.registry.Lazy`), with their settings
 (critics/options.py): listing them or validating a scenario imports none of their code (torch, gpytorch); a
-critic's module is imported when it is first built.
+critic's module is imported when it is first built. This module imports neither the scenario's critics config
+(which validates its options by this registry) nor what a builder is given (critics/context.py, which holds that
+config).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from bench_critic.critics.options import (
     BlockwiseInitOptions,
-    CriticOptions,
+    CriticOptions,  # noqa: F401  (critics subclass it: ``from bench_critic.critics.registry import CriticOptions``)
     FutureTargetOptions,
     KernelNeighboursOptions,
     LocalGPOptions,
     RepairedOptions,
 )
 from bench_critic.registry import Lazy, Registry
-
-if TYPE_CHECKING:  # the config validates options by this registry: no import back at run time
-    from bench_critic.critics.config import CriticsConfig
-    from bench_critic.critics.samples import CriticSamples
 
 
 @runtime_checkable
@@ -53,23 +50,8 @@ class Critic(Protocol):
     def predict(self, queries: np.ndarray) -> np.ndarray: ...
 
 
-@dataclass
-class CriticContext:
-    """What a builder may use: the critic's training samples, settings, seed and the models."""
-
-    samples: CriticSamples
-    config: CriticsConfig
-    seed: int
-    model: object  # the TransitionModel the critic judges
-    ensemble: Callable[[], object]  # builds (or loads) the bootstrap ensemble, only if a critic asks
-    mc_passes: int
-
-
-class CriticBuilder(Protocol):
-    def __call__(self, ctx: CriticContext, options: CriticOptions | None) -> Critic: ...
-
-
-CRITICS: Registry[CriticBuilder] = Registry("critic")
+# A builder: ``(ctx: CriticContext, options: CriticOptions | None) -> Critic`` (critics/context.py).
+CRITICS: Registry[Callable[..., Critic]] = Registry("critic")
 
 _LOCAL_GP = "bench_critic.critics.local_gp"
 CRITICS.register("CRITIC", Lazy(f"{_LOCAL_GP}:build_critic"), config=LocalGPOptions,
@@ -91,15 +73,3 @@ CRITICS.register("ENSEMBLE", Lazy("bench_critic.critics.baselines:build_ensemble
 CRITICS.register("MC-DROPOUT", Lazy("bench_critic.critics.baselines:build_mc_dropout"),
                  summary="spread of MC-dropout rollouts of the model (self-uncertainty)")
 
-
-def make_critic(name: str, ctx: CriticContext) -> Critic:
-    """The critic registered as ``name``, built from ``ctx`` with its ``critics.options`` (or its defaults)."""
-    entry = CRITICS.entry(name)
-    options = ctx.config.options.get(name)
-    if options is None and entry.config is not None:
-        options = entry.config(name=name)
-    critic = entry.obj(ctx, options)
-    if not isinstance(critic, Critic):
-        raise TypeError(f"critic {name!r} ({entry.module}): its builder returned {type(critic).__name__}, which has "
-                        f"not predict(queries), with_history and target")
-    return critic

@@ -14,7 +14,7 @@ import numpy as np
 
 from bench_critic.critics import algorithm1
 from bench_critic.critics.algorithm1 import CriticSamples, generate
-from bench_critic.critics.registry import CriticContext
+from bench_critic.critics.context import CriticContext
 from bench_critic.data.store import Collector, Dataset, data_key, split_episodes, take_fraction
 from bench_critic.hashing import config_hash
 from bench_critic.models.fitting import train_val_split, transition_model

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -88,6 +89,22 @@ class Dataset:
         t = self.table
         return (t[list(STATE_NAMES)].to_numpy(float), t[list(ACTION_NAMES)].to_numpy(float),
                 t[list(NEXT_NAMES)].to_numpy(float))
+
+
+# The dataset a run has in hand (``reusing``): its stages' collectors take it instead of reading it again.
+_REUSED: Dataset | None = None
+
+
+@contextmanager
+def reusing(dataset: Dataset):
+    """Within the block, a collector whose key is ``dataset``'s returns it without reading or checking the files
+    again: ``bench-critic run`` collects (or loads) the data once, then its kind's stages ask for them."""
+    global _REUSED
+    before, _REUSED = _REUSED, dataset
+    try:
+        yield dataset
+    finally:
+        _REUSED = before
 
 
 def episode_stats(table: pd.DataFrame) -> dict:
@@ -199,7 +216,10 @@ class Collector:
         return self.dir / f"dataset-{self.n_episodes}.parquet", self.dir / f"dataset-{self.n_episodes}.json"
 
     def load_complete(self) -> Dataset | None:
-        """The consolidated dataset if it exists and its checksum matches, else None."""
+        """The consolidated dataset if it exists and its checksum matches, else None (the dataset in hand, inside
+        ``reusing(dataset)`` for this key)."""
+        if _REUSED is not None and _REUSED.meta.get("key") == self.key:
+            return Dataset(_REUSED.table, dict(_REUSED.meta))
         table_path, meta_path = self.dataset_paths()
         if not (table_path.is_file() and meta_path.is_file()):
             return None

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bench_critic.critics.registry import make_critic
+from bench_critic.critics.context import make_critic
 from bench_critic.critics.setup import critic_context, prepare
 from bench_critic.executors import Executor
 from bench_critic.scenario import Scenario

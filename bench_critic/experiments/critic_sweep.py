@@ -16,9 +16,9 @@ import numpy as np
 import pandas as pd
 from scipy.stats import spearmanr
 
+from bench_critic.critics.context import make_critic
 from bench_critic.critics.gp_model import GPCritic
 from bench_critic.critics.local_gp import LocalGP
-from bench_critic.critics.registry import make_critic
 from bench_critic.critics.setup import critic_context, prepare
 from bench_critic.data.store import take_fraction
 from bench_critic.executors import Executor

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from bench_critic.critics.algorithm1 import target_error, window_errors
-from bench_critic.critics.registry import make_critic
+from bench_critic.critics.context import make_critic
 from bench_critic.critics.setup import CriticSetup, critic_context, prepare
 from bench_critic.data.episodes import STATE_NAMES
 from bench_critic.data.store import Dataset, data_key, split_episodes

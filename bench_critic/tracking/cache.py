@@ -71,37 +71,44 @@ def entries(root: str | Path) -> list[Entry]:
 
 
 def _verify_episodes(path: Path) -> list[str]:
+    return [message for _, message in _episode_damage(path)]
+
+
+def _episode_damage(path: Path) -> list[tuple[list[Path], str]]:
+    """What is wrong with an episodes entry: (the files to remove for it, the problem), one per problem. Only the
+    damaged files go: the collector reruns just the missing episodes and consolidates again."""
     from bench_critic.data.store import read_arcs, read_dataset_meta, read_episode
 
     if not path.is_dir():
-        return [f"{path.name}: not a directory of episode files"]
+        return [([path], f"{path.name}: not a directory of episode files")]
     problems = []
     for meta_path in sorted(path.glob("dataset-*.json")):
         table = meta_path.with_suffix(".parquet")
+        pair = [meta_path, table]
         try:
             expected = read_dataset_meta(meta_path)["sha256"]
         except ValueError as err:
-            problems.append(f"{meta_path.name}: {err}")
+            problems.append((pair, f"{meta_path.name}: {err}"))
             continue
         if not table.is_file():
-            problems.append(f"{table.name}: missing (its {meta_path.name} exists)")
+            problems.append((pair, f"{table.name}: missing (its {meta_path.name} exists)"))
             continue
         try:
             actual = sha256_file(table)
         except OSError as err:
-            problems.append(f"{table.name}: unreadable ({_one_line(err)})")
+            problems.append((pair, f"{table.name}: unreadable ({_one_line(err)})"))
             continue
         if actual != expected:
-            problems.append(f"{table.name}: sha256 differs from {meta_path.name}")
+            problems.append((pair, f"{table.name}: sha256 differs from {meta_path.name}"))
     for ep in sorted(path.glob("ep_*.parquet")):
         index = ep.stem.split("_", 1)[1]
         if not index.isdigit():
-            problems.append(f"{ep.name}: not an episode file name (ep_<index>.parquet)")
+            problems.append(([ep], f"{ep.name}: not an episode file name (ep_<index>.parquet)"))
         elif read_episode(ep, int(index)) is None:
-            problems.append(f"{ep.name}: corrupt or partial")
+            problems.append(([ep], f"{ep.name}: corrupt or partial"))
     arcs = path / "arcs.parquet"
     if arcs.exists() and read_arcs(arcs) is None:
-        problems.append(f"{arcs.name}: corrupt or partial")
+        problems.append(([arcs], f"{arcs.name}: corrupt or partial"))
     return problems
 
 
@@ -164,6 +171,9 @@ def gc(root: str | Path, older_than_days: float | None = None, dry_run: bool = F
     cutoff = None if older_than_days is None else time.time() - older_than_days * 86400
     removed = []
     for entry in entries(root):
+        if entry.kind == "episodes" and not (cutoff is not None and entry.modified < cutoff):
+            removed += _gc_episodes(entry, dry_run)  # the damaged files only: the intact episodes are kept
+            continue
         problems = verify(entry)
         why = "; ".join(problems) if problems else (
             f"unused for over {older_than_days:g} days" if cutoff is not None and entry.modified < cutoff else None)
@@ -173,3 +183,20 @@ def gc(root: str | Path, older_than_days: float | None = None, dry_run: bool = F
             remove(entry)
         removed.append((entry, why))
     return removed
+
+
+def _gc_episodes(entry: Entry, dry_run: bool) -> list[tuple[Entry, str]]:
+    """Remove the damaged files of an episodes entry (the whole entry only where it is not a directory): one
+    (entry, why) per problem, the entry's path being the file (or files' first) removed."""
+    out = []
+    for files, why in _episode_damage(entry.path):
+        present = [f for f in files if f.exists()]
+        if not dry_run:
+            for f in present:
+                remove(Entry(entry.kind, entry.key, f, 0, 1, 0.0))
+        stats = [_stat(f) for f in present]
+        first = present[0] if present else files[0]
+        out.append((Entry(entry.kind, entry.key, first, sum(sz for sz, _ in stats), len(present),
+                          max((m for _, m in stats), default=0.0)), why))
+    return out
+
