@@ -59,7 +59,7 @@ def test_the_built_in_critics_and_kinds_are_registered_by_reference():
     built_in = [e for e in CRITICS.entries() if e.module.startswith("bench_critic.")]
     assert built_in and all(isinstance(e.target, Lazy) and e.summary for e in built_in)
     assert {e.module for e in built_in} == {"bench_critic.critics.local_gp", "bench_critic.critics.exact_gp",
-                                            "bench_critic.critics.baselines"}
+                                            "bench_critic.critics.baselines", "bench_critic.critics.authors_gp"}
     for entry in KINDS.entries():
         assert isinstance(entry.obj.run, Lazy) and isinstance(entry.obj.report, Lazy) and entry.summary
         assert entry.obj.run.module.startswith("bench_critic.experiments.")

@@ -62,6 +62,42 @@ def test_every_registered_critic_keeps_its_contract(name, full_context, split_sa
     assert spearmanr(predicted, test.error_future).statistic > 0.1
 
 
+def test_the_authors_critic_is_their_scikit_learn_gp_on_three_raw_neighbours():
+    """H-CRITIC-A's per-query GP (critics/authors_gp.py) against what the authors' code runs: scikit-learn's
+    GaussianProcessRegressor with RBF(1.0, (0.1, 10)) fitted on the query's 3 nearest raw training points."""
+    import warnings
+
+    from sklearn.exceptions import ConvergenceWarning
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import RBF
+
+    from bench_critic.critics.authors_gp import BOUNDS, AuthorsLocalGP
+
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(2000, 9)) * [5, 5, 1, 1, 1, 1, 10, 1, 1]  # raw scales: mm, N, actions, steps
+    e = np.abs(0.1 * x[:, 0] + 0.3 * rng.normal(size=len(x)))
+    gp = AuthorsLocalGP(x, e, k=3)
+    q = x[:150] + 0.5 * rng.normal(size=(150, 9))
+    mean, var = gp.predict(q)
+    chosen, idx = gp.chosen_lengthscales(q), gp.neighbours(q)
+    assert np.all((var >= 0) & (var <= 1)) and np.all((chosen >= BOUNDS[0]) & (chosen <= BOUNDS[1]))
+    raw = np.linalg.norm(x[None, :, :] - q[:, None, :], axis=2)
+    np.testing.assert_array_equal(np.sort(idx, axis=1), np.sort(np.argsort(raw, axis=1)[:, :3], axis=1))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        for i in range(len(q)):
+            o, t = x[idx[i]], e[idx[i]]
+            at = GaussianProcessRegressor(kernel=RBF(chosen[i], "fixed"), optimizer=None).fit(o, t)
+            m, s = at.predict(q[i:i + 1], return_std=True)
+            assert m[0] == pytest.approx(mean[i], abs=1e-9) and s[0] ** 2 == pytest.approx(var[i], abs=1e-9)
+            # scikit-learn's optimizer (L-BFGS-B from 1.0) finds no length scale the grid is much worse than
+            theirs = GaussianProcessRegressor(kernel=RBF(1.0, BOUNDS)).fit(o, t)
+            assert at.log_marginal_likelihood_value_ >= theirs.log_marginal_likelihood_value_ - 0.05
+    # Zero prior mean, as theirs: far from every training point the predicted error falls to 0.
+    far = gp.predict(np.full((1, 9), 1e3))[0]
+    assert abs(far[0]) < 1e-6
+
+
 @pytest.fixture(scope="module")
 def h_critic(context):
     return make_critic("H-CRITIC", context)

@@ -244,6 +244,20 @@ def test_duration_weighted_and_length_penalized_averages_match_their_definitions
     assert penalized.cost == pytest.approx(edges.mean() + 0.05 * penalized.path_length_mm)
 
 
+def test_the_authors_length_plus_critic_cost_matches_its_definition_and_avoids_the_bad_half():
+    """Path length + multiplier x the sum of the critic's edge errors, recomputed from the plan's states; with the
+    error high above the obstacle (5 mm per edge against 1) the plan goes round below it; monotone."""
+    cost = make_cost({"name": "length_plus_critic", "multiplier": 2.0}, HalfPlaneCritic(1.0))
+    assert cost.monotone and cost.multiplier == 2.0
+    plan = solve(cost, 2000, seed=1)
+    assert plan.solved
+    starts = np.r_[0, np.cumsum(plan.segment_durations)[:-1]]
+    edges = np.where(plan.states[starts, 1] > 0, 5.0, 1.0)
+    assert plan.cost == pytest.approx(plan.path_length_mm + 2.0 * edges.sum())
+    assert (plan.states[:, 1] <= 1e-9).mean() > 0.97
+    assert plan.path_length_mm >= OPTIMUM - 0.05  # no shorter than the shortest way round
+
+
 def test_the_risk_aware_cost_keeps_the_critics_margin_from_obstacles():
     """Obstacles inflated by kappa x the predicted error (here a constant 1 mm): every planned position keeps
     the clearance plus 2 mm, and the path is no shorter than the optimum around the inflated disc."""

@@ -166,3 +166,35 @@ def test_the_duration_match_study_uses_one_hold_distribution_everywhere():
     assert tuple(sc.planning.planner.duration) == holds == tuple(sc.critics.n_range) == (5, 30)
     assert sc.critics.windows == "held"
     assert load_scenario(SCENARIOS / "horseshoe.yaml", "default").critics.windows == "all"  # the paper's
+
+
+AUTHORS = {"name": "AUTHORS", "cost": {"name": "length_plus_critic"}, "critic": "H-CRITIC-A",
+           "planner": {"duration": [10, 30]}}
+
+
+def test_a_variant_may_override_planner_settings_for_its_own_plans():
+    base = load_scenario(SCENARIOS / "horseshoe.yaml", "quick")
+    sc = load_scenario(SCENARIOS / "horseshoe.yaml", "quick",
+                       overrides={"planning": {"variants": ["STANDARD", "H-CRITIC", AUTHORS]}})
+    cfg = sc.planning
+    assert cfg.planner_for("AUTHORS").duration == (10, 30)
+    assert cfg.planner_for("AUTHORS").iterations == cfg.planner.iterations  # the rest is the scenario's
+    assert cfg.planner_for("STANDARD") is cfg.planner and cfg.planner.duration == base.planning.planner.duration
+    # In the resolved form only the overriding variant spells its planner out: the others read as before.
+    variants = sc.model_dump(mode="json")["planning"]["variants"]
+    assert variants[:2] == ["STANDARD", "H-CRITIC"] and variants[2]["planner"] == {"duration": [10, 30]}
+    plain = load_scenario(SCENARIOS / "horseshoe.yaml", "quick", overrides={"planning": {"variants": [
+        {"name": "H-CRITIC-SUM", "cost": {"name": "accumulated"}, "critic": "H-CRITIC"}]}})
+    assert "planner" not in plain.model_dump(mode="json")["planning"]["variants"][0]
+
+
+@pytest.mark.parametrize("planner, message", [
+    ({"duration": [30, 10]}, "variant 'AUTHORS': planner.(settings): Value error, duration must be (low, high)"),
+    ({"durations": [10, 30]}, "variant 'AUTHORS': planner.durations: Extra inputs are not permitted"),
+    ({"name": "ompl-rrt"}, "variant 'AUTHORS': planner.name: a variant plans with the scenario's planner ('tree')"),
+])
+def test_a_variants_bad_planner_overrides_are_refused_naming_the_variant(planner, message):
+    with pytest.raises(ScenarioError) as err:
+        load_scenario(SCENARIOS / "horseshoe.yaml", "quick",
+                      overrides={"planning": {"variants": [{**AUTHORS, "planner": planner}]}})
+    assert "horseshoe.yaml" in str(err.value) and message in str(err.value), str(err.value)

@@ -7,9 +7,11 @@ importing the critics' code (torch, gpytorch).
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
-from bench_critic.config_base import Strict
+from pydantic import Field
+
+from bench_critic.config_base import MAX_COUNT, Strict
 
 
 class CriticOptions(Strict):
@@ -59,3 +61,11 @@ class FutureTargetOptions(LocalGPOptions):
     """H-CRITIC with only its target the future error."""
 
     target: Literal["paper", "future"] = "future"
+
+
+class AuthorsOptions(CriticOptions):
+    """H-CRITIC-A, the history critic as the authors' public code runs it (critics/authors_gp.py): its neighbours
+    per query (their K = 3) and its target (``paper``: Algorithm 1's future + history error, as H-CRITIC's)."""
+
+    k: Annotated[int, Field(ge=1, le=MAX_COUNT)] = 3
+    target: Literal["paper", "future"] = "paper"

@@ -30,6 +30,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from bench_critic.critics.options import (
+    AuthorsOptions,
     BlockwiseInitOptions,
     CriticOptions,  # noqa: F401  (critics subclass it: ``from bench_critic.critics.registry import CriticOptions``)
     FutureTargetOptions,
@@ -66,6 +67,8 @@ for _name, _options, _what in (("H-CRITIC+KNN", KernelNeighboursOptions, "neighb
                                ("H-CRITIC+FUT", FutureTargetOptions, "future-only target")):
     CRITICS.register(_name, Lazy(f"{_LOCAL_GP}:build_h_critic_repaired"), config=_options,
                      summary=f"the H-CRITIC with one repair: {_what}")
+CRITICS.register("H-CRITIC-A", Lazy("bench_critic.critics.authors_gp:build_authors"), config=AuthorsOptions,
+                 summary="the history critic as the authors' code runs it: K = 3 raw neighbours, a GP fitted per query")
 CRITICS.register("EXACT-GP", Lazy("bench_critic.critics.exact_gp:build_exact"),
                  summary="one exact GP on a subsample, (x, u, n) and history")
 CRITICS.register("ENSEMBLE", Lazy("bench_critic.critics.baselines:build_ensemble"),

@@ -238,7 +238,7 @@ def run_cell(cell: Cell) -> dict[str, list[dict]]:
     spec = next(v for v in cfg.variants if v.name == cell.variant)
     critic = None if spec.critic is None else built_critic(setup, sc, cell.cache_root, spec.critic)
     cost = make_cost(spec.cost, critic, n_h)
-    planner = make_planner(cfg.planner, problem, setup.critics.model, cost, setup.classifier)
+    planner = make_planner(cfg.planner_for(spec.name), problem, setup.critics.model, cost, setup.classifier)
     plan = planner.solve(stream(sc.seed, "plan", cell.goal, cell.seed))
     ids = {"plan_id": cell.plan_id, "variant": cell.variant, "goal": cell.goal, "plan_seed": cell.seed}
     yard = np.full(len(plan.actions), np.nan)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from pydantic import Field, SerializeAsAny, field_validator, model_serializer, model_validator
+from pydantic import Field, SerializeAsAny, ValidationError, field_validator, model_serializer, model_validator
 
 from bench_critic.config_base import MAX_COUNT, PositiveFloat, PositiveInt, Strict
 from bench_critic.planning.geometry import Circle, Obstacle, Polygon, horseshoe
@@ -142,6 +142,26 @@ class PlanningConfig(Strict):
         names = [v.name for v in self.variants]
         if len(set(names)) != len(names):
             raise ValueError(f"variants must not repeat a name, got {names}")
+        for v in self.variants:
+            self._variant_planner(v)  # its overrides are valid settings of the scenario's planner
         if not self.goals and self.random_goals is None:
             raise ValueError("give goals, random_goals or both")
         return self
+
+    def planner_for(self, variant: str) -> PlannerConfig:
+        """The planner settings the variant named ``variant`` plans with: the scenario's, with its overrides."""
+        return self._variant_planner(next(v for v in self.variants if v.name == variant))
+
+    def _variant_planner(self, v: VariantSpec) -> PlannerConfig:
+        if not v.planner:
+            return self.planner
+        if "name" in v.planner and v.planner["name"] != self.planner.name:
+            raise ValueError(f"variant {v.name!r}: planner.name: a variant plans with the scenario's planner "
+                             f"({self.planner.name!r}); give another planner its own scenario")
+        try:
+            return PLANNERS.validate_config({**self.planner.model_dump(), **v.planner}, default=DEFAULT_PLANNER)
+        except ValidationError as err:
+            what = "; ".join(f"planner.{'.'.join(map(str, e['loc'])) or '(settings)'}: {e['msg']}"
+                             for e in err.errors(include_url=False))
+            raise ValueError(f"variant {v.name!r}: {what}") from None
+

@@ -14,6 +14,7 @@ cost                      node cost                                            m
 ``accumulated``           sum of edge errors (mm x edges)                      yes        0 (a lower bound)
 ``average_plus_length``   moving average + ``weight_per_mm`` x path length     no         weight x distance
 ``risk_aware_length``     path length, obstacles inflated by the critic        yes        distance to the goal
+``length_plus_critic``    path length + ``multiplier`` x sum of edge errors    yes        distance to the goal
 ========================  ===================================================  =========  ====================
 
 The moving average and its weighted form are not monotone along a branch (a cheap edge lowers them), so the
@@ -22,7 +23,11 @@ short edges looks cheap to the moving average (each edge's predicted error grows
 duration-weighted mean removes that bias, the accumulated error charges every edge, and the length term makes
 detours pay. ``risk_aware_length`` is a chance-constraint use of competency: a candidate edge is invalid where
 its positions come closer to an obstacle than the clearance plus ``kappa`` times the critic's predicted error of
-that edge, and path length is minimized among the edges that stay clear.
+that edge, and path length is minimized among the edges that stay clear. ``length_plus_critic`` is the authors'
+own use of the critic as their public launch script sets it up (``andrewkimmel/beliefspaceplanning``,
+``collect_data/src/run_comparisons_critic.py``: ``use_critic_cost`` with ``critic_cost_multiplier`` 10): the
+critic's predicted error added to the path length with a multiplier. How their C++ planner added it is not
+public; we assume once per edge, summed along the branch (so the cost stays monotone).
 """
 
 from __future__ import annotations
@@ -70,6 +75,12 @@ class AveragePlusLengthConfig(CostConfig):
     name: Literal["average_plus_length"] = "average_plus_length"
     # mm of predicted error per mm of path: 0.02 makes a 50 mm path cost as much as 1 mm of average error.
     weight_per_mm: float = Field(0.02, ge=0)
+
+
+class LengthPlusCriticConfig(CostConfig):
+    name: Literal["length_plus_critic"] = "length_plus_critic"
+    # mm of path per mm of predicted edge error (the authors' launch script: 10; they also tried 40).
+    multiplier: float = Field(10.0, ge=0)
 
 
 class RiskAwareLengthConfig(CostConfig):
@@ -211,3 +222,27 @@ class RiskAwareLength(CriticEdges):
 
     def heuristic(self, goal_distance) -> np.ndarray:
         return _distance(goal_distance)
+
+
+@COSTS.register("length_plus_critic", config=LengthPlusCriticConfig)
+class LengthPlusCritic(CriticEdges):
+    """Path length plus ``multiplier`` x the sum of the critic's predicted edge errors (mm): the authors' critic
+    cost. Monotone; the distance to the goal is an admissible heuristic (the critic term is never negative)."""
+
+    name = "length_plus_critic"
+    monotone = True
+
+    def __init__(self, config: LengthPlusCriticConfig, critic, n_history: int):
+        super().__init__(config, critic, n_history)
+        self.multiplier = config.multiplier
+
+    def edge(self, states, actions, durations, histories, trajectories) -> np.ndarray:
+        errors = self.predict(states, actions, durations, histories)
+        return np.array([path_length_mm(t) for t in trajectories]) + self.multiplier * errors
+
+    def accumulate(self, parent_cost, edge_cost, parent: Branch, edge: Branch) -> np.ndarray:
+        return np.asarray(parent_cost, dtype=float) + np.asarray(edge_cost)
+
+    def heuristic(self, goal_distance) -> np.ndarray:
+        return _distance(goal_distance)
+

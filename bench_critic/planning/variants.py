@@ -8,8 +8,12 @@ registered critic is the paper's moving-average cost on that critic. Anything el
       - STANDARD
       - H-CRITIC
       - {name: H-CRITIC-SUM, cost: {name: accumulated}, critic: H-CRITIC}
+      - {name: AUTHORS, cost: {name: length_plus_critic}, critic: H-CRITIC-A, planner: {duration: [10, 30]}}
 
-A shorthand variant is stored as its name (so a scenario's resolved form and hash read as written).
+A variant's ``planner`` overrides some of the scenario's planner settings for its plans alone (the authors' arm
+plans with their 10-30-step edges); the planner itself (``name``) stays the scenario's, and its plans stay paired
+with the other variants' by seed. A shorthand variant is stored as its name and a variant without overrides
+without them (so a scenario's resolved form and hash read as written).
 """
 
 from __future__ import annotations
@@ -36,6 +40,8 @@ class VariantSpec(Strict):
     name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.+-]+$")]
     cost: SerializeAsAny[CostConfig]
     critic: str | None = None
+    # Planner settings for this variant's plans only, over the scenario's (validated by planning.PlanningConfig).
+    planner: dict[str, Any] = {}
 
     @model_validator(mode="before")
     @classmethod
@@ -57,9 +63,11 @@ class VariantSpec(Strict):
     @model_serializer(mode="wrap")
     def _shorthand(self, handler) -> Any:
         full = handler(self)
+        if isinstance(full, dict) and not full.get("planner"):
+            full.pop("planner", None)
         try:
             short = expand(self.name)
         except ValueError:
             return full
-        same = full.get("critic") == short["critic"] and full.get("cost") == short["cost"]
+        same = full.get("critic") == short["critic"] and full.get("cost") == short["cost"] and not self.planner
         return self.name if same else full
