@@ -13,6 +13,7 @@ from bench_critic.executors import EXECUTORS
 from bench_critic.hand.errors import GraspError
 from bench_critic.hand.spec import HANDS
 from bench_critic.progress import Progress
+from bench_critic.real.t42 import add_import_parser
 from bench_critic.registry import PLUGINS_ENV, RegistryError, load_plugins
 from bench_critic.scenario import PROFILES, ProfileNotDefined, ScenarioError, load_scenario
 
@@ -363,6 +364,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run_dir", metavar="RUN_DIR", help="a planning run's directory (holding recording.rrd)")
     p.add_argument("--print-only", action="store_true", help="print the viewer command without starting it")
     p.set_defaults(func=cmd_replay)
+    add_import_parser(sub)  # bench-critic import t42 PATH... --name NAME: recorded real-hand data as an episode store
     p = sub.add_parser("list", help="shipped scenarios and every registered component")
     p.add_argument("--scenarios-dir", default="scenarios", help="where the scenario files are (default scenarios)")
     p.set_defaults(func=cmd_list)
