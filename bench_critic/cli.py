@@ -130,6 +130,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     sc = _load(args)
     kind = get_kind(sc.kind)
+    if sc.data.recorded is not None and kind.rolls_out:
+        from bench_critic.experiments import KINDS
+
+        data_only = ", ".join(e.name for e in KINDS.entries() if not e.obj.rolls_out)
+        raise ScenarioError(f"{args.scenario}: data.recorded: the {sc.kind} kind rolls its plans out on the hand, "
+                            f"and a recorded system ({sc.data.recorded!r}) has no simulator; kinds that run on "
+                            f"recorded data: {data_only}")
     out = _out_dir(args.out)
     resume = _resume_target(sc, out) if args.resume else None  # another scenario's run is refused before any work
     progress = Progress(not args.no_progress)

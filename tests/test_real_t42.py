@@ -276,3 +276,55 @@ def test_the_import_command_records_provenance(tmp_path, capsys):
     assert {s["commit"] for s in meta["sources"]} == {commit}
     assert [s["kind"] for s in meta["sources"]] == ["testpaths", "manual"]
     assert meta["sources"][0]["sha256"] == sha256_file(tmp_path / "testpaths_cyl35_d_v0.pkl")
+
+
+def walk_states(n: int, rng) -> np.ndarray:
+    """(n, 13) recorder rows of a random walk: a fresh camera frame every other row, loads of opposite signs."""
+    s = np.zeros((n, 13))
+    xy = np.cumsum(rng.normal(0.0, 0.3, size=(n // 2 + 1, 2)), axis=0) + [0.0, 100.0]
+    s[:, :2] = np.repeat(xy, 2, axis=0)[:n]
+    s[:, 3:11] = 0.01 * np.arange(1, 9)
+    s[:, 11] = 100 + np.cumsum(rng.normal(0, 1, n))
+    s[:, 12] = -100 - np.cumsum(rng.normal(0, 1, n))
+    return s
+
+
+def test_a_scenario_runs_its_data_only_kinds_on_a_recorded_system_and_refuses_rollouts(tmp_path, capsys):
+    """``data.recorded: NAME`` puts an imported recording where the simulated hand's data were: a model study runs
+    on it (its models keyed by the recording), the instrument names it; a planning run is refused up front."""
+    from bench_critic.cli import main
+    from bench_critic.scenario import load_scenario
+    from bench_critic.tracking.rundir import read_manifest
+    from bench_critic.tracking.tables import read_table
+
+    from conftest import SCENARIOS
+
+    rng = np.random.default_rng(3)
+    walks = [walk_states(240, rng) for _ in range(8)]
+    for w in walks[::2]:  # half of them dropped: the camera's last frame repeated to the end
+        w[-10:, :11] = w[-11, :11]
+    files = [manual(tmp_path, k, w) for k, w in enumerate(walks)]
+    cache = tmp_path / "cache"
+    summary = import_t42(files, "toy", cache / "recorded" / "toy")
+    sets = ["data.recorded=toy", "models.transition.train.max_epochs=5", "models.classifier.train.max_epochs=5"]
+    args = [arg for s in sets for arg in ("--set", s)]
+    out = tmp_path / "run"
+    assert main(["run", str(SCENARIOS / "model_data_sweep.yaml"), "--profile", "quick", *args, "--workers", "1",
+                 "--no-progress", "--cache-dir", str(cache), "--out", str(out)]) == 0
+    manifest = read_manifest(out)
+    assert manifest["resolved"]["data"]["recorded"] == "toy" and manifest["cache_keys"]["data"] == summary["key"]
+    instrument = json.loads((out / "instrument.json").read_text())
+    assert instrument["hand"]["model"] == "recorded toy" and "ratio_to_zero_change" in instrument["learnability"]
+    assert len(read_table(out / "sweep")) > 0 and "System: the recorded toy" in (out / "report.md").read_text()
+    capsys.readouterr()
+    assert main(["run", str(SCENARIOS / "horseshoe.yaml"), "--profile", "quick", "--set", "data.recorded=toy",
+                 "--no-progress", "--cache-dir", str(cache), "--out", str(tmp_path / "planning")]) == 2
+    err = capsys.readouterr().err
+    assert "data.recorded: the planning kind rolls its plans out on the hand" in err and "model_data_sweep" in err
+    assert not (tmp_path / "planning").exists()
+    # A name nothing was imported under: the error says how to import it.
+    assert main(["run", str(SCENARIOS / "model_data_sweep.yaml"), "--profile", "quick", "--set",
+                 "data.recorded=absent", "--no-progress", "--cache-dir", str(cache)]) == 1
+    assert "bench-critic import t42 FILES... --name absent" in capsys.readouterr().err
+    # A simulated scenario's resolved form (and so its hash) does not carry the field.
+    assert "recorded" not in load_scenario(SCENARIOS / "horseshoe.yaml", "quick").model_dump(mode="json")["data"]

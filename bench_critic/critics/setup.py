@@ -15,7 +15,7 @@ import numpy as np
 from bench_critic.critics import algorithm1
 from bench_critic.critics.algorithm1 import CriticSamples, generate
 from bench_critic.critics.context import CriticContext
-from bench_critic.data.store import Collector, Dataset, data_key, split_episodes, take_fraction
+from bench_critic.data.store import Collector, Dataset, split_episodes, take_fraction
 from bench_critic.hashing import config_hash
 from bench_critic.models.fitting import train_val_split, transition_model
 from bench_critic.models.transition import TransitionModel
@@ -153,7 +153,7 @@ def prepare(sc: Scenario, cache_root: str | Path, executor=None, progress=None) 
     """Collect (or load) the data, fit (or load) the model, and generate (or load) the critic samples."""
     collector = Collector(sc, cache_root, executor, progress)
     dataset = collector.collect()
-    key = data_key(sc)
+    key = collector.key  # the simulated data's key, or the imported recording's
     model_eps, train_eps, test_eps = critic_split(sc, dataset.episode_ids)
     model = transition_model(dataset, key, model_eps, sc.models, sc.seed, "single", cache_root)
     counts = sample_counts(sc)
@@ -169,7 +169,7 @@ def critic_context(setup: CriticSetup, sc: Scenario, cache_root: str | Path, sam
     ``seed`` (default: the scenario's), the model, and the ensemble (trained or loaded only if a critic asks)."""
 
     def ensemble():
-        return transition_model(setup.dataset, data_key(sc), setup.model_episodes, sc.models, sc.seed, "ensemble",
+        return transition_model(setup.dataset, setup.keys["data"], setup.model_episodes, sc.models, sc.seed, "ensemble",
                                 cache_root)
 
     return CriticContext(setup.train if samples is None else samples, sc.critics, sc.seed if seed is None else seed,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from pydantic import Field
+from pydantic import Field, model_serializer
 
 from bench_critic.config_base import MAX_COUNT, PositiveInt, Strict
 from bench_critic.data.policy import PolicyConfig
@@ -29,6 +29,17 @@ class DataConfig(Strict):
     # (the original labelled the final two as well).
     failure_label_before: Annotated[int, Field(ge=0, le=MAX_COUNT)] = 2
     split: SplitConfig = SplitConfig()
+    # A recorded system instead of the simulated hand: the name of a recording imported with
+    # `bench-critic import t42 FILES... --name NAME` (its store: <cache>/recorded/NAME). The episodes, steps and
+    # policy settings above then do not apply; kinds that roll plans out on the hand refuse it.
+    recorded: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.+-]+$")] | None = None
+
+    @model_serializer(mode="wrap")
+    def _without_recorded(self, handler):
+        out = handler(self)
+        if isinstance(out, dict) and out.get("recorded") is None:
+            out.pop("recorded", None)  # a simulated scenario's resolved form and hash as before
+        return out
 
     def collection_key(self) -> dict:
         """What determines one episode's stored content (the episode count and split do not)."""

@@ -107,6 +107,33 @@ def reusing(dataset: Dataset):
         _REUSED = before
 
 
+def load_imported(directory: str | Path) -> Dataset:
+    """The dataset of an imported recording's store (``bench-critic import``), its checksum and columns verified;
+    ``ValueError`` saying why not."""
+    out = Path(directory)
+    metas = sorted(out.glob("dataset-*.json"))
+    if len(metas) != 1:
+        raise ValueError(f"{out}: not an imported recording (expected one dataset-N.json, found {len(metas)})")
+    meta = read_dataset_meta(metas[0])
+    table_path = metas[0].with_suffix(".parquet")
+    if not table_path.is_file() or sha256_file(table_path) != meta["sha256"]:
+        raise ValueError(f"{table_path}: missing or changed since the import (sha256 differs)")
+    arrow = read_checked_table(table_path)
+    if list(arrow.column_names) != list(COLUMNS):
+        raise ValueError(f"{table_path}: columns {arrow.column_names}, expected {list(COLUMNS)}")
+    return Dataset(arrow.to_pandas(), meta)
+
+
+def _recorded_key(directory: Path) -> str | None:
+    """The key an imported recording's description names (None where there is none yet)."""
+    metas = sorted(directory.glob("dataset-*.json"))
+    try:
+        key = read_json_object(metas[0], "dataset description").get("key") if len(metas) == 1 else None
+    except ValueError:
+        return None
+    return key if isinstance(key, str) else None
+
+
 def episode_stats(table: pd.DataFrame) -> dict:
     """Episode lengths (median, mean, min, max) and how episodes ended (counts by failure kind)."""
     lengths = table.groupby("episode", observed=True).size()
@@ -199,8 +226,13 @@ class Collector:
     def __init__(self, scenario: Scenario, cache_root: str | Path, executor: Executor | None = None,
                  progress: Callable[[int, int, int], None] | None = None):
         self.scenario = scenario
-        self.key = data_key(scenario)
-        self.dir = Path(cache_root) / "episodes" / self.key
+        self.recorded = scenario.data.recorded
+        if self.recorded is None:
+            self.key = data_key(scenario)
+            self.dir = Path(cache_root) / "episodes" / self.key
+        else:  # a recorded system: the imported store, keyed by what it was imported from
+            self.dir = Path(cache_root) / "recorded" / self.recorded
+            self.key = _recorded_key(self.dir) or config_hash({"recorded": self.recorded})
         self.executor = executor or SerialExecutor()
         self.progress = progress
         self.stats: dict[str, float] = {}
@@ -213,6 +245,10 @@ class Collector:
         return self.dir / f"ep_{index:06d}.parquet"
 
     def dataset_paths(self) -> tuple[Path, Path]:
+        if self.recorded is not None:
+            metas = sorted(self.dir.glob("dataset-*.json"))
+            meta = metas[0] if metas else self.dir / "dataset-0.json"
+            return meta.with_suffix(".parquet"), meta
         return self.dir / f"dataset-{self.n_episodes}.parquet", self.dir / f"dataset-{self.n_episodes}.json"
 
     def load_complete(self) -> Dataset | None:
@@ -220,6 +256,11 @@ class Collector:
         ``reusing(dataset)`` for this key)."""
         if _REUSED is not None and _REUSED.meta.get("key") == self.key:
             return Dataset(_REUSED.table, dict(_REUSED.meta))
+        if self.recorded is not None:
+            try:
+                return load_imported(self.dir)
+            except (ValueError, OSError, pa.ArrowException):
+                return None
         table_path, meta_path = self.dataset_paths()
         if not (table_path.is_file() and meta_path.is_file()):
             return None
@@ -240,6 +281,13 @@ class Collector:
         if done is not None:
             self.stats = {"episodes_run": 0, "transitions_run": 0, "seconds": 0.0}
             return done
+        if self.recorded is not None:
+            try:
+                load_imported(self.dir)
+            except (ValueError, OSError, pa.ArrowException) as err:
+                raise ValueError(f"data.recorded: {self.recorded!r}: no usable imported recording at {self.dir} "
+                                 f"({err}); import it first: bench-critic import t42 FILES... --name "
+                                 f"{self.recorded} --out {self.dir}") from None
         self.dir.mkdir(parents=True, exist_ok=True)
         remove_stale_temporaries(self.dir)
         tables: dict[int, pd.DataFrame] = {}
@@ -275,6 +323,8 @@ class Collector:
         cached = read_arcs(path)
         if cached is not None:
             return cached
+        if self.recorded is not None:
+            raise ValueError(f"{path}: the recording's arcs are missing or unreadable: import it again")
         arcs = quasi_static_arcs(self.scenario.hand, self.scenario.seed)
         _write_table(path, arcs, {})
         return arcs

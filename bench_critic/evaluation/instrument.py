@@ -107,7 +107,10 @@ def measure(scenario, dataset: Dataset, data_key: str, cache_root) -> dict:
     from bench_critic.models.fitting import transition_model
 
     design = scenario.hand.design
-    out = {"hand": {"model": design.name, "version": design.version}, "smoothness": smoothness(dataset.table),
+    recorded = scenario.data.recorded
+    system = ({"model": design.name, "version": design.version} if recorded is None else
+              {"model": f"recorded {recorded}", "version": dataset.meta.get("format", "?")})
+    out = {"hand": system, "smoothness": smoothness(dataset.table),
            "workspace": workspace_extent(dataset.table)}
     model_eps, held_out = split_episodes(dataset.episode_ids, scenario.data.split.model_fraction, scenario.seed)
     if len(model_eps) < 2:  # a model needs one episode to train on and one for early stopping

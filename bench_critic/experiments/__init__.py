@@ -28,19 +28,21 @@ class Kind:
     sections: tuple[str, ...] = ()
     check: Callable | None = None
     record: Callable | None = None
+    rolls_out: bool = False  # runs plans on the hand itself: refuses a recorded system (``data.recorded``)
 
 
 KINDS: Registry[Kind] = Registry("scenario kind")
 
 
-def _builtin(module: str, sections: tuple[str, ...] = (), check: str | None = None, record: str | None = None) -> Kind:
+def _builtin(module: str, sections: tuple[str, ...] = (), check: str | None = None, record: str | None = None,
+             rolls_out: bool = False) -> Kind:
     """A built-in kind: ``run`` and ``report`` of ``bench_critic.experiments.<module>``, and the ``check`` and
     ``record`` named ``"<module>:<function>"`` where it has them; each imported when first called."""
 
     def ref(name: str | None) -> Lazy | None:
         return None if name is None else Lazy(f"{__name__}.{name}")
 
-    return Kind(ref(f"{module}:run"), ref(f"{module}:report"), sections, ref(check), ref(record))
+    return Kind(ref(f"{module}:run"), ref(f"{module}:report"), sections, ref(check), ref(record), rolls_out)
 
 
 KINDS.register("collect", _builtin("collect"),
@@ -53,10 +55,11 @@ KINDS.register("action_changes", _builtin("action_changes"),
                summary="model error vs the number of past and future action changes (paper Fig. 2b)")
 KINDS.register("critic_map", _builtin("critic_map", ("critic_map",)),
                summary="a critic's error over the workspace by action direction (paper Fig. 5)")
-KINDS.register("planning", _builtin("planning", ("planning",), check="planning:check", record="planning:record"),
+KINDS.register("planning", _builtin("planning", ("planning",), check="planning:check", record="planning:record",
+                                    rolls_out=True),
                summary="plan with every variant and roll each plan out (paper Fig. 4, Table I)")
 KINDS.register("plan_ranking", _builtin("plan_ranking", ("planning", "ranking"), check="planning:check",
-                                        record="planning:record"),
+                                        record="planning:record", rolls_out=True),
                summary="score many plans with every critic, roll them out: how well each ranks them")
 
 

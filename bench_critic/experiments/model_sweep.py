@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bench_critic.data.store import Collector, Dataset, data_key, split_episodes, take_fraction
+from bench_critic.data.store import Collector, Dataset, split_episodes, take_fraction
 from bench_critic.executors import Executor
 from bench_critic.models.classifier import roc_auc
 from bench_critic.models.evaluate import (
@@ -74,8 +74,9 @@ def run_cell(cell: Cell) -> list[tuple]:
     if len(episodes) < 2:  # one for training, one for early stopping
         episodes = take_fraction(model_eps, min(1.0, 2 / len(model_eps)), sc.seed, f"model_sweep:{cell.seed}")
     # Each seed of the study: its own named stream for the model's split and initialization.
-    model = transition_model(dataset, data_key(sc), episodes, sc.models, int_seed(sc.seed, "model_sweep", cell.seed),
-                             "single", cell.cache_root, name=f"model_sweep:{cell.seed}")
+    model = transition_model(dataset, dataset.meta["key"], episodes, sc.models,
+                             int_seed(sc.seed, "model_sweep", cell.seed), "single", cell.cache_root,
+                             name=f"model_sweep:{cell.seed}")
     held_out = dataset.subset(critic_eps)
     windows = _windows(sc, held_out)
     metrics = _metrics(lambda tr: model.predict(tr.states, tr.actions), model.rollout, held_out, windows,
@@ -103,7 +104,7 @@ def baseline_rows(sc: Scenario, held_out: Dataset) -> list[tuple]:
 def classifier_rows(sc: Scenario, cache_root: str) -> list[tuple]:
     """The failure classifier trained on all of H_model, scored on H_critic: AUC, recall, precision."""
     dataset, model_eps, critic_eps = _datasets(sc, cache_root)
-    clf = failure_classifier(dataset, data_key(sc), model_eps, sc.models, sc.seed, cache_root)
+    clf = failure_classifier(dataset, dataset.meta["key"], model_eps, sc.models, sc.seed, cache_root)
     held_out = dataset.subset(critic_eps)
     s, a, _ = held_out.arrays()
     labels = held_out.table["fail_label"].to_numpy()

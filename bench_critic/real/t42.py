@@ -378,21 +378,9 @@ def _write_store(out: Path, tables, table, steps, summary: dict, label_before: i
 def load_recorded(out_dir: str | Path):
     """The ``Dataset`` (``bench_critic/data/store.py``) of an imported store, its checksum and columns verified
     (``ValueError`` saying why not)."""
-    from bench_critic.data.episodes import COLUMNS
-    from bench_critic.data.store import Dataset, read_checked_table, read_dataset_meta
+    from bench_critic.data.store import load_imported
 
-    out = Path(out_dir)
-    metas = sorted(out.glob("dataset-*.json"))
-    if len(metas) != 1:
-        raise ValueError(f"{out}: not an imported recording (expected one dataset-N.json, found {len(metas)})")
-    meta = read_dataset_meta(metas[0])
-    table_path = metas[0].with_suffix(".parquet")
-    if not table_path.is_file() or sha256_file(table_path) != meta["sha256"]:
-        raise ValueError(f"{table_path}: missing or changed since the import (sha256 differs)")
-    arrow = read_checked_table(table_path)
-    if list(arrow.column_names) != list(COLUMNS):
-        raise ValueError(f"{table_path}: columns {arrow.column_names}, expected {list(COLUMNS)}")
-    return Dataset(arrow.to_pandas(), meta)
+    return load_imported(out_dir)
 
 
 def add_import_parser(subparsers) -> argparse.ArgumentParser:

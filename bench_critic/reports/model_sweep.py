@@ -105,10 +105,18 @@ def write_model_sweep_report(run_dir: str | Path) -> str:
     missing = int(table["value"].isna().sum())
     n_seeds = int(summary["n_seeds"].min()) if len(summary) else 0
     lines += ["", f"Rows without a value: {missing}. Seeds per fraction: {n_seeds}.", "",
-              f"Hand: {manifest['resolved']['hand']['model']} (the collection report measures its smoothness). "
+              f"{_system(manifest)} (the collection report measures its smoothness). "
               "What this does not show: one network size and training recipe (not tuned per fraction); one-step "
               "RMSE over a whole dataset weighs rare large steps (snaps, slips) heavily where a hand has them; the "
               "4-D state carries no velocity, so a predictor that repeats the last step can beat the model on a "
               "smooth hand; a few seeds only.", "",
               "![Fig. 2a](fig2a.png)", ""]
     return write_report(run_dir, lines)
+
+
+def _system(manifest: dict) -> str:
+    """The system the data came from: the simulated hand, or a recorded one (``data.recorded``)."""
+    resolved = manifest["resolved"]
+    recorded = resolved.get("data", {}).get("recorded")
+    return f"Hand: {resolved['hand']['model']}" if recorded is None else f"System: the recorded {recorded}"
+
