@@ -386,7 +386,7 @@ def load_recorded(out_dir: str | Path):
 def add_import_parser(subparsers) -> argparse.ArgumentParser:
     """``bench-critic import t42 PATH... --name NAME [--out DIR]`` on a subparsers object."""
     p = subparsers.add_parser("import", help="turn recorded real-hand data into an episode store")
-    systems = p.add_subparsers(dest="system", required=True)
+    systems = p.add_subparsers(dest="system", required=True, help="the recording's format: t42")
     t = systems.add_parser("t42", help="the authors' Model-T42 recordings (testpaths_*.pkl, manual_path_*.pkl)")
     t.add_argument("paths", nargs="+", metavar="PATH", help="recording files (read with a restricted unpickler)")
     t.add_argument("--name", required=True, help="the recorded data set's name (e.g. t42-cyl35)")
