@@ -1,3 +1,4 @@
+import hashlib
 from pathlib import Path
 
 import numpy as np
@@ -9,6 +10,11 @@ from bench_critic.hand.hand import CompliantHand, Failure
 from bench_critic.hand.spec import HANDS
 
 REFERENCE = Path(__file__).parent / "data" / "rigid_palm_v1_reference.npz"
+# The padded hand's trajectory (seed 7, reset 11, 1,000 random actions of rng 3: it ends in a limit after 312 steps,
+# one actuator clipped at its stop), recorded before the rollout loop was reworked for speed (issue 22): the SHA-256
+# of its states' bytes and its last state, exactly.
+PADDED_STATES_SHA256 = "25a70fe46260cf9fc20c42ed1b10d5898bb260cbeddb814a71c6e6e66af0ef8a"
+PADDED_LAST_STATE = ["-0x1.e2c11127b42aap+4", "-0x1.6cbd6798db9f4p+6", "0x1.361aaa7736022p+0", "0x1.9720e85ccf493p+2"]
 # Per design: the narrowest one-in/one-out arc width (mm) its geometry must give.
 MIN_ARC_WIDTH = {"padded": 55.0, "rigid-palm": 30.0}
 
@@ -193,6 +199,31 @@ def test_the_rigid_palm_hand_reproduces_its_first_version_bit_for_bit():
         traj = h.rollout(actions)
     assert traj.failure.value == str(ref["failure"])
     assert np.array_equal(traj.states, ref["states"])
+
+
+def test_the_padded_hand_reproduces_its_recorded_trajectory_bit_for_bit():
+    actions = random_actions(PolicyConfig(), 1000, np.random.default_rng(3))
+    with CompliantHand(HandConfig.for_model("padded"), seed=7) as h:
+        h.reset(11)
+        traj = h.rollout(actions)
+        assert h.actuators.tolist() == [0.0, 1.0909540563822986]
+    assert (traj.failure, len(traj.actions), traj.states.shape) == (Failure.LIMIT, 312, (313, 4))
+    assert [v.hex() for v in traj.states[-1].tolist()] == PADDED_LAST_STATE
+    assert hashlib.sha256(traj.states.tobytes()).hexdigest() == PADDED_STATES_SHA256
+
+
+def test_stepping_one_action_at_a_time_equals_the_rollout(hand):
+    actions = random_actions(PolicyConfig(), 1000, np.random.default_rng(3))
+    hand.reset(11)
+    traj = hand.rollout(actions)
+    assert traj.failure is not Failure.NONE  # the cut at a failure is covered too
+    hand.reset(11)
+    states = [hand.state]
+    for u in traj.actions:
+        s, failure = hand.step(u)
+        states.append(s)
+    assert failure is traj.failure
+    assert np.array_equal(np.array(states), traj.states)
 
 
 def test_a_slow_slide_out_is_a_drop():

@@ -61,10 +61,12 @@ def check_action(action) -> np.ndarray:
     a = np.asarray(action, dtype=float)
     if a.shape != (ACTION_DIM,):
         raise ValueError(f"action must have shape ({ACTION_DIM},), got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"action must be finite, got {a.tolist()}")
-    if np.any(np.abs(a) > 1.0):
-        raise ValueError(f"action must lie in [-1, 1]^2 (no clipping is done), got {a.tolist()}")
+    # On plain floats: this runs once per step (and per row of a rollout), where numpy's reductions cost more.
+    values = a.tolist()
+    if not all(-1.0 <= v <= 1.0 for v in values):  # a NaN fails this too
+        if not all(math.isfinite(v) for v in values):
+            raise ValueError(f"action must be finite, got {values}")
+        raise ValueError(f"action must lie in [-1, 1]^2 (no clipping is done), got {values}")
     return a
 
 
@@ -143,25 +145,7 @@ class CompliantHand:
         Each actuator moves by ``gamma_i * unit_angle`` (times 1 + noise), ramped over the substeps.
         """
         gamma = check_action(action)
-        if self._bodies is None:
-            raise RuntimeError("call reset() before step()")
-        if self._failed is not None:
-            raise RuntimeError(f"the episode ended in a failure ({self._failed.value}); call reset()")
-        control = self.config.control
-        limits = self.config.failure
-        noise = self.config.variation.action_noise if self.config.variation.enabled else 0.0
-        scale = 1.0 + noise * self._noise_rng.standard_normal(2) if noise > 0 else 1.0
-        target = self._actuators + gamma * control.unit_angle_rad * scale
-        limited = bool(np.any(target < limits.actuator_min_rad) or np.any(target > limits.actuator_max_rad))
-        target = np.clip(target, limits.actuator_min_rad, limits.actuator_max_rad)  # the motor stops there
-        before = self._state[:2].copy()
-        loads = self._run(self._actuators, target, control.substeps, control.load_average_substeps)
-        self._actuators = target
-        xy = self._object_xy()
-        self._state = np.array([xy[0], xy[1], loads[0], loads[1]])
-        failure = self._classify(before, limited)
-        if failure is not Failure.NONE:
-            self._failed = failure
+        failure = self._advance(gamma)
         return self.state, failure
 
     def rollout(self, actions, poses: bool = False) -> Trajectory:
@@ -175,18 +159,21 @@ class CompliantHand:
                 check_action(row)
             except ValueError as err:
                 raise ValueError(f"actions[{t}]: {err}") from None
-        states = [self.state]
+        # The rows are checked once, above: each step goes straight to the physics and writes its state in place.
+        states = np.empty((len(acts) + 1, STATE_DIM))
+        states[0] = self._state
         recorded = [self.pose()] if poses else None
         failure = Failure.NONE
         for t in range(len(acts)):
-            s, failure = self.step(acts[t])
-            states.append(s)
+            failure = self._advance(acts[t])
+            states[t + 1] = self._state
             if recorded is not None:
                 recorded.append(self.pose())
             if failure is not Failure.NONE:
                 acts = acts[: t + 1]
+                states = states[: t + 2].copy()
                 break
-        return Trajectory(states=np.array(states), actions=acts.copy(), failure=failure,
+        return Trajectory(states=states, actions=acts.copy(), failure=failure,
                           poses=None if recorded is None else np.array(recorded))
 
     def pose(self) -> np.ndarray:
@@ -214,11 +201,10 @@ class CompliantHand:
 
     def _tips(self, q) -> list[tuple[float, float]]:
         """Fingertip (x, y) in mm for joint angles q = (left prox, left dist, right prox, right dist)."""
-        pr = self.params
-        l1, l2 = pr.proximal_length_mm, pr.distal_length_mm
+        pivot_x, l1, l2 = self._geometry_mm
         tips = []
         for side, q1, q2 in ((-1.0, q[0], q[1]), (1.0, q[2], q[3])):
-            x = side * (pr.pivot_x_mm - l1 * math.sin(q1) - l2 * math.sin(q1 + q2))
+            x = side * (pivot_x - l1 * math.sin(q1) - l2 * math.sin(q1 + q2))
             tips.append((x, -(l1 * math.cos(q1) + l2 * math.cos(q1 + q2))))
         return tips
 
@@ -240,17 +226,57 @@ class CompliantHand:
             raise RuntimeError("call reset() first")
         return self._bodies
 
-    def _set_gains(self) -> None:
-        pr = self.params
-        self._kt = pr.tendon_stiffness_n_per_m
-        self._ra = pr.actuator_radius_mm * MM
-        # Per joint (left prox, left dist, right prox, right dist): pulley radius, spring, damping.
-        self._r = np.array([pr.proximal_pulley_mm, pr.distal_pulley_mm] * 2) * MM
-        self._k = np.array([pr.spring_proximal_nm_per_rad, pr.spring_distal_nm_per_rad] * 2)
-        self._c = np.array([pr.damping_proximal_nms_per_rad, pr.damping_distal_nms_per_rad] * 2)
-        self._pad = (pr.pad_preload_n, pr.pad_stiffness_n_per_m, pr.pad_damping_ns_per_m)
+    def _advance(self, gamma: np.ndarray) -> Failure:
+        """One control period of the checked action ``gamma``: ramp, read the new state, classify it."""
+        if self._bodies is None:
+            raise RuntimeError("call reset() before step()")
+        if self._failed is not None:
+            raise RuntimeError(f"the episode ended in a failure ({self._failed.value}); call reset()")
+        control = self.config.control
+        limits = self.config.failure
+        noise = self.config.variation.action_noise if self.config.variation.enabled else 0.0
+        # Plain floats, elementwise in numpy's order (scale = 1 + noise * n, a + (gamma * unit) * scale): the same
+        # IEEE operations, so the same values, without numpy's per-call cost on two-element arrays.
+        s0 = s1 = 1.0
+        if noise > 0:
+            n0, n1 = self._noise_rng.standard_normal(2).tolist()
+            s0, s1 = 1.0 + noise * n0, 1.0 + noise * n1
+        unit = control.unit_angle_rad
+        g0, g1 = gamma.tolist()
+        a0, a1 = self._actuators.tolist()
+        t0, t1 = a0 + g0 * unit * s0, a1 + g1 * unit * s1
+        lo, hi = limits.actuator_min_rad, limits.actuator_max_rad
+        limited = t0 < lo or t1 < lo or t0 > hi or t1 > hi
+        # The motor stops there; np.clip's result exactly (a value inside the range, -0.0 too, is kept as is).
+        t0 = lo if t0 < lo else hi if t0 > hi else t0
+        t1 = lo if t1 < lo else hi if t1 > hi else t1
+        y_before = float(self._state[1])
+        load_l, load_r = self._run((a0, a1), (t0, t1), control.substeps, control.load_average_substeps)
+        self._actuators = np.array([t0, t1])
+        x, y = self._object_xy_floats()
+        self._state = np.array([x, y, load_l, load_r])
+        failure = self._classify(x, y, load_l, load_r, y_before, limited)
+        if failure is not Failure.NONE:
+            self._failed = failure
+        return failure
 
-    def _run(self, a_from: np.ndarray, a_to: np.ndarray, substeps: int, average_last: int) -> np.ndarray:
+    def _set_gains(self) -> None:
+        # Plain Python floats throughout: with variation the parameters are numpy scalars, whose arithmetic in the
+        # per-substep torque law costs several times a float's (the same IEEE double operations: the same values).
+        pr = self.params
+        kt = float(pr.tendon_stiffness_n_per_m)
+        ra = float(pr.actuator_radius_mm) * MM
+        # Per joint (left prox, left dist, right prox, right dist): pulley radius, spring, damping.
+        self._r = (float(pr.proximal_pulley_mm) * MM, float(pr.distal_pulley_mm) * MM) * 2
+        self._k = (float(pr.spring_proximal_nm_per_rad), float(pr.spring_distal_nm_per_rad)) * 2
+        self._c = (float(pr.damping_proximal_nms_per_rad), float(pr.damping_distal_nms_per_rad)) * 2
+        self._pad = (float(pr.pad_preload_n), float(pr.pad_stiffness_n_per_m), float(pr.pad_damping_ns_per_m))
+        # T = kt * (ra * a - r_p q_p - r_d q_d), folded once per reset: kt * ra and kt * r_j.
+        self._kt_ra = kt * ra
+        self._kt_r = tuple(kt * r for r in self._r)
+        self._geometry_mm = (float(pr.pivot_x_mm), float(pr.proximal_length_mm), float(pr.distal_length_mm))
+
+    def _run(self, a_from, a_to, substeps: int, average_last: int) -> tuple[float, float]:
         """Ramp the actuators from ``a_from`` to ``a_to`` over ``substeps`` physics steps.
 
         Returns the tendon tensions averaged over the last ``average_last`` substeps.
@@ -260,53 +286,57 @@ class CompliantHand:
         # every attribute access, which costs more than the arithmetic of the torque law.
         cid = self._client._client
         get_states, set_control, step_sim = p.getJointStates, p.setJointMotorControlArray, p.stepSimulation
-        hand, joints = b.hand, list(b.finger_joints)
+        hand = b.hand
         pad = b.pad_joint is not None
-        if pad:
-            joints.append(b.pad_joint)
-            f0, kp, cp = self._pad
-        kt, ra = self._kt, self._ra
-        r0, r1, r2, r3 = (float(v) for v in self._r)
-        k0, k1, k2, k3 = (float(v) for v in self._k)
-        c0, c1, c2, c3 = (float(v) for v in self._c)
-        # T = kt * (ra * a - r_p q_p - r_d q_d) with a ramped linearly: fold the constants once.
-        base_l, base_r = kt * ra * float(a_from[0]), kt * ra * float(a_from[1])
-        ramp_l = kt * ra * float(a_to[0] - a_from[0]) / substeps
-        ramp_r = kt * ra * float(a_to[1] - a_from[1]) / substeps
-        b0, b1, b2, b3 = kt * r0, kt * r1, kt * r2, kt * r3
+        joints = [*b.finger_joints, b.pad_joint] if pad else list(b.finger_joints)
+        f0, kp, cp = self._pad
+        r0, r1, r2, r3 = self._r
+        k0, k1, k2, k3 = self._k
+        c0, c1, c2, c3 = self._c
+        b0, b1, b2, b3 = self._kt_r
+        kt_ra = self._kt_ra
+        # T = kt * (ra * a - r_p q_p - r_d q_d) with a ramped linearly.
+        base_l, base_r = kt_ra * float(a_from[0]), kt_ra * float(a_from[1])
+        ramp_l = kt_ra * float(a_to[0] - a_from[0]) / substeps
+        ramp_r = kt_ra * float(a_to[1] - a_from[1]) / substeps
         torque_ctrl = p.TORQUE_CONTROL
         sum_l = sum_r = 0.0
         start_avg = substeps - average_last
+        s_pad = v_pad = 0.0
         for i in range(1, substeps + 1):
+            # One read of all driven joints per physics step (a pad's slider last): the law needs q and dq now.
             js = get_states(hand, joints, cid)
-            (q0, v0, _, _), (q1, v1, _, _), (q2, v2, _, _), (q3, v3, _, _) = js[:4]
+            if pad:
+                (q0, v0, _, _), (q1, v1, _, _), (q2, v2, _, _), (q3, v3, _, _), (s_pad, v_pad, _, _) = js
+            else:
+                (q0, v0, _, _), (q1, v1, _, _), (q2, v2, _, _), (q3, v3, _, _) = js
             tl = base_l + ramp_l * i - b0 * q0 - b1 * q1
             tr = base_r + ramp_r * i - b2 * q2 - b3 * q3
             if tl < 0.0:  # a tendon pulls, never pushes
                 tl = 0.0
             if tr < 0.0:
                 tr = 0.0
-            forces = (
-                r0 * tl - k0 * q0 - c0 * v0,
-                r1 * tl - k1 * q1 - c1 * v1,
-                r2 * tr - k2 * q2 - c2 * v2,
-                r3 * tr - k3 * q3 - c3 * v3,
-            )
             if pad:
-                s_pad, v_pad = js[4][0], js[4][1]
-                forces = (*forces, -f0 - kp * s_pad - cp * v_pad)
+                forces = (r0 * tl - k0 * q0 - c0 * v0, r1 * tl - k1 * q1 - c1 * v1,
+                          r2 * tr - k2 * q2 - c2 * v2, r3 * tr - k3 * q3 - c3 * v3,
+                          -f0 - kp * s_pad - cp * v_pad)
+            else:
+                forces = (r0 * tl - k0 * q0 - c0 * v0, r1 * tl - k1 * q1 - c1 * v1,
+                          r2 * tr - k2 * q2 - c2 * v2, r3 * tr - k3 * q3 - c3 * v3)
             set_control(hand, joints, torque_ctrl, forces=forces, physicsClientId=cid)
-            step_sim(physicsClientId=cid)
+            step_sim(cid)
             if i > start_avg:
                 sum_l += tl
                 sum_r += tr
-        total = np.array([sum_l, sum_r])
-        return total / average_last
+        return sum_l / average_last, sum_r / average_last
+
+    def _object_xy_floats(self) -> tuple[float, float]:
+        b = self._bodies
+        (x, _, _, _), (y, _, _, _) = p.getJointStates(b.obj, b.object_joints[:2], self._client._client)
+        return x / MM, y / MM
 
     def _object_xy(self) -> np.ndarray:
-        b = self._bodies
-        js = p.getJointStates(b.obj, b.object_joints[:2], self._client._client)
-        return np.array([js[0][0], js[1][0]]) / MM
+        return np.array(self._object_xy_floats())
 
     def _hold_object(self, hold: bool) -> None:
         b = self._bodies
@@ -342,7 +372,7 @@ class CompliantHand:
             if not closing.any():
                 break
             a_next = a + step * closing
-            loads = self._run(a, a_next, chunk, 1)
+            loads = np.array(self._run(a, a_next, chunk, 1))
             a = a_next
         else:
             raise GraspError(f"the fingers did not reach the grasp load {g.grasp_load_n} N "
@@ -363,15 +393,15 @@ class CompliantHand:
         links = {cp[3] for cp in p.getContactPoints(b.hand, b.obj, physicsClientId=self._client._client)}
         return bool(links & {0, 1}), bool(links & {2, 3})
 
-    def _classify(self, xy_before: np.ndarray, limited: bool) -> Failure:
+    def _classify(self, x: float, y: float, load_l: float, load_r: float, y_before: float, limited: bool) -> Failure:
         # Plain floats: this runs every control step, where numpy's per-call overhead would dominate.
         f = self.config.failure
-        x, y, load_l, load_r = (float(v) for v in self._state)
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(load_l) and math.isfinite(load_r)):
             return Failure.DROP
         if load_l > f.overload_n or load_r > f.overload_n:
             return Failure.OVERLOAD
-        q = self.joint_angles()
+        b = self._bodies
+        q = [js[0] for js in p.getJointStates(b.hand, b.finger_joints, self._client._client)]
         # The joints' stops sit at these limits, so "at the limit" means within a hair of the stop.
         margin = 0.01
         if (limited or max(q[0], q[2]) > f.proximal_max_rad - margin
@@ -379,7 +409,7 @@ class CompliantHand:
             return Failure.LIMIT
         # A slip is a fall: a sudden upward snap of the object against the palm is a (hard to predict)
         # transition, not a failure.
-        if float(xy_before[1]) - y > f.slip_mm_per_step:
+        if y_before - y > f.slip_mm_per_step:
             return Failure.DROP
         if y < min(tip[1] for tip in self._tips(q)):  # fell out below both fingertips
             return Failure.DROP

@@ -50,7 +50,7 @@ def _bare_loop(hand, torques):
     set_control, step_sim, torque_ctrl = p.setJointMotorControlArray, p.stepSimulation, p.TORQUE_CONTROL
     for tau in torques:
         set_control(b.hand, joints, torque_ctrl, forces=tau, physicsClientId=cid)
-        step_sim(physicsClientId=cid)
+        step_sim(cid)  # the call form hand._run uses (positional: no keyword parsing), so neither loop is handicapped
 
 
 @pytest.mark.parametrize("model", sorted(HANDS))
@@ -59,21 +59,24 @@ def test_hand_transitions_per_second_vs_bare_stepsimulation(benchmark, monkeypat
     # A slow roll to and fro that keeps the grasp for all STEPS (no reset inside the timing).
     t = np.arange(STEPS)
     actions = np.stack([0.6 * np.sin(t / 25), -0.6 * np.sin(t / 25) + 0.1 * np.cos(t / 40)], axis=1)
-    hand.reset(0)
-    step_times = []
-    benchmark.pedantic(lambda: step_times.append(_hand_steps(hand, actions)), rounds=5, iterations=1)
-    wrapped = STEPS / float(np.median(step_times))
     torques = _record_torques(hand, actions, monkeypatch)
     assert len(torques) == STEPS * hand.config.control.substeps
     end_state = hand.state
-    bare_times = []
-    for _ in range(5):
+    step_times, bare_times = [], []
+
+    def bare_round():
         hand.reset(0)
         t = time.perf_counter()
         _bare_loop(hand, torques)
         bare_times.append(time.perf_counter() - t)
         # the replay reproduces the same motion, so both loops did the same physics
         np.testing.assert_allclose(hand._object_xy(), end_state[:2], atol=1e-6)
+
+    # A bare round before each timed round of hand.step (pedantic's untimed setup): the two loops alternate, so a
+    # change of load on a shared machine weighs on both sides of the ratio alike.
+    benchmark.pedantic(lambda: step_times.append(_hand_steps(hand, actions)), setup=bare_round, rounds=5,
+                       iterations=1)
+    wrapped = STEPS / float(np.median(step_times))
     bare = STEPS / float(np.median(bare_times))
     benchmark.extra_info.update(hand=model, transitions_per_s=round(wrapped, 1), bare_transitions_per_s=round(bare, 1),
                                 ratio_to_bare=round(wrapped / bare, 3))
