@@ -3,7 +3,9 @@
 Cells (goal, variant, plan seed): plan on the goal's problem with the variant's cost, then roll the
 plan out open-loop ``rollouts`` times on the hand. Every variant plans with the same model, classifier,
 problem and planner seed (``stream(seed, "plan", goal, s)``), and its rollouts see the same variation
-seeds (``stream(seed, "rollout", goal, s, k)``): the comparison is paired.
+seeds (``stream(seed, "rollout", goal, s, k)``): the comparison is paired. A family of layouts
+(``planning.family``, planning/layouts.py) makes each layout's goals goals of their own (layout by layout), so
+every layout's plans pair by seed the same way; ``problem.json`` records each goal's layout.
 
 What every planner knows comes from the data: the start state is the mean grasp state of the collected
 episodes, the workspace the positions they visited, the load range for sampling their 1st-99th
@@ -32,9 +34,10 @@ from bench_critic.evaluation.rollouts import roll_out
 from bench_critic.executors import Executor
 from bench_critic.hand.spec import GEOMETRY_NAMES, POSE_NAMES
 from bench_critic.models.fitting import failure_classifier
-from bench_critic.planning.config import YARDSTICK, GoalSpec, PlanningConfig
+from bench_critic.planning.config import YARDSTICK
 from bench_critic.planning.costs import CriticEdges
 from bench_critic.planning.interfaces import make_cost, make_planner
+from bench_critic.planning.layouts import draw_layouts, pose_problem, random_goals
 from bench_critic.planning.planner import Plan
 from bench_critic.planning.problem import Problem, ProblemError, Workspace
 from bench_critic.planning.reachability import require_reachable
@@ -55,56 +58,26 @@ def start_and_loads(dataset: Dataset) -> tuple[np.ndarray, tuple[np.ndarray, np.
     return start, (np.percentile(loads, 1, axis=0), np.percentile(loads, 99, axis=0))
 
 
-def _random_goals(cfg: PlanningConfig, workspace: Workspace, start: np.ndarray, seed: int) -> list[GoalSpec]:
-    """Goals whose disc lies in the workspace, away from the start, each with random disc obstacles."""
-    spec = cfg.random_goals
-    rng = generator(seed, "random-goals")
-    centres = workspace.cell_centres()
-    ring = spec.radius * np.stack([np.cos(a := np.linspace(0, 2 * np.pi, 16, endpoint=False)), np.sin(a)], axis=1)
-    inside = workspace.contains(centres[:, None, :] + ring[None]).all(axis=1)
-    far = np.linalg.norm(centres - start[:2], axis=1) >= spec.min_start_distance_mm
-    pool = centres[inside & far]
-    if len(pool) < spec.count:
-        raise ProblemError(f"planning.random_goals: only {len(pool)} workspace cells can hold a goal of radius "
-                           f"{spec.radius} mm at least {spec.min_start_distance_mm} mm from the start")
-    goals: list[GoalSpec] = []
-    for idx in rng.permutation(len(pool)):
-        centre = pool[idx]
-        if any(np.linalg.norm(centre - np.asarray(g.center)) < 2 * spec.success_radius for g in goals):
-            continue
-        obstacles = []
-        tries = 0
-        while len(obstacles) < spec.obstacles and tries < 1000:
-            tries += 1
-            c = workspace.sample(rng, 1)[0]
-            keep_goal = np.linalg.norm(c - centre) > spec.success_radius + spec.obstacle_radius + cfg.clearance_mm
-            keep_start = np.linalg.norm(c - start[:2]) > spec.obstacle_radius + cfg.clearance_mm + 1.0
-            if keep_goal and keep_start:
-                obstacles.append({"circle": {"center": (float(c[0]), float(c[1])), "radius": spec.obstacle_radius}})
-        goals.append(GoalSpec(center=(float(centre[0]), float(centre[1])), radius=spec.radius,
-                              success_radius=spec.success_radius, obstacles=obstacles))
-        if len(goals) == spec.count:
-            break
-    if len(goals) < spec.count:
-        raise ProblemError(f"planning.random_goals: could place only {len(goals)} of {spec.count} separated goals")
-    return goals
-
-
 def build_problems(sc: Scenario, dataset: Dataset) -> list[Problem]:
-    """The scenario's planning problems: its listed goals, then its random ones."""
+    """The scenario's planning problems: its listed goals, then its random ones; with ``planning.family``, those of
+    every layout in turn (planning/layouts.py), each layout's goals as goals of their own."""
     cfg = sc.planning
     xy = dataset.table[list(STATE_NAMES[:2])].to_numpy(float)
     workspace = Workspace.from_positions(xy, cfg.workspace.cell_mm, cfg.workspace.min_visits)
     start, load_range = start_and_loads(dataset)
-    goals = list(cfg.goals) + (_random_goals(cfg, workspace, start, sc.seed) if cfg.random_goals else [])
+    if cfg.family is not None:
+        try:
+            return [p for layout in draw_layouts(cfg, workspace, start, load_range, sc.seed) for p in layout.problems]
+        except ProblemError as err:
+            raise ProblemError(f"scenario {sc.name!r}: {err}") from None
+    goals = list(cfg.goals)
+    if cfg.random_goals:
+        goals += random_goals(cfg.random_goals, cfg.clearance_mm, workspace, start, generator(sc.seed, "random-goals"))
     problems = []
     for g, spec in enumerate(goals):
         where = f"planning.goals[{g}]" if g < len(cfg.goals) else f"planning.random_goals (goal {g})"
         try:
-            problems.append(Problem(start=start, goal_center=np.array(spec.center), goal_radius=spec.radius,
-                                    obstacles=[ob.build() for ob in spec.obstacles], workspace=workspace,
-                                    clearance_mm=cfg.clearance_mm, failure_threshold=cfg.failure_threshold,
-                                    success_radius=spec.success_radius, load_range=load_range, name=where))
+            problems.append(pose_problem(cfg, spec, workspace, start, load_range, where))
         except ProblemError as err:
             raise ProblemError(f"scenario {sc.name!r}: {err}") from None
     return problems

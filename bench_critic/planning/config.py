@@ -91,6 +91,41 @@ class RandomGoalsSpec(Strict):
     success_radius: PositiveFloat = 4.0
 
 
+class FamilySpec(Strict):
+    """A family of layouts (planning/layouts.py): each layout moves and rotates the scenario's listed goals together
+    with their obstacles (one rigid transform per layout) and draws its random goals afresh, from the seeded
+    stream ``layouts`` (child ``seed``, then the layout's index). A layout is kept only when it lies inside the
+    workspace estimate, its goals are reachable from the start and its horseshoes keep the mouth rule; each of its
+    goals becomes one more problem (goal index) of the run, so its plans pair by seed as every goal's do."""
+
+    layouts: Annotated[int, Field(ge=1, le=MAX_COUNT)] = 10
+    seed: Annotated[int, Field(ge=0, le=MAX_COUNT)] = 0
+    # The rotation of a layout about the first listed goal's centre, uniform in this range (degrees).
+    rotation_deg: tuple[float, float] = (-180.0, 180.0)
+    # Where the first listed goal's centre may go: a box [[x_low, y_low], [x_high, y_high]] (mm) of the workspace,
+    # or anywhere in the workspace estimate (uniform over its cells) when not given.
+    region: tuple[Point, Point] | None = None
+    # The mouth rule: the angle between a horseshoe's mouth (its direction_deg) and the bearing from its centre to
+    # the start, in [0, 180] degrees, must lie in this range (and the start outside the horseshoe); the shipped
+    # layout must keep it too. Not checked when not given.
+    mouth_offset_deg: tuple[float, float] | None = None
+    # Draws tried per layout before the run is refused.
+    max_tries: Annotated[int, Field(ge=1, le=MAX_COUNT)] = 2000
+
+    @model_validator(mode="after")
+    def _ranges(self) -> FamilySpec:
+        if self.rotation_deg[0] > self.rotation_deg[1]:
+            raise ValueError(f"rotation_deg: low ({self.rotation_deg[0]}) above high ({self.rotation_deg[1]})")
+        if self.region is not None and not all(lo < hi for lo, hi in zip(*self.region, strict=True)):
+            raise ValueError(f"region: expected [[x_low, y_low], [x_high, y_high]] with low < high, got "
+                             f"{[list(c) for c in self.region]}")
+        if self.mouth_offset_deg is not None:
+            lo, hi = self.mouth_offset_deg
+            if not 0 <= lo <= hi <= 180:
+                raise ValueError(f"mouth_offset_deg: expected 0 <= low <= high <= 180, got [{lo}, {hi}]")
+        return self
+
+
 class WorkspaceSpec(Strict):
     """The valid workspace: cells of the object-position grid the collected data visited often enough."""
 
@@ -107,6 +142,8 @@ class PlanningConfig(Strict):
     rollouts: PositiveInt = 10
     goals: list[GoalSpec] = []
     random_goals: RandomGoalsSpec | None = None
+    # Every goal above posed at many seeded layouts instead of one (FamilySpec); absent: the goals as given.
+    family: FamilySpec | None = None
     workspace: WorkspaceSpec = WorkspaceSpec()
     # Distance kept from every obstacle (mm, the object's centre): the obstacles are drawn on the
     # centre's workspace, as in the paper's figures.
@@ -119,7 +156,7 @@ class PlanningConfig(Strict):
     # What the recording shows in detail (nothing else depends on it): for the first ``detail_plans`` plan seeds of
     # each (goal, variant), the planner's tree, and for their first ``detail_rollouts`` rollouts the hand's pose at
     # every step (the 3-D hand and its loads). Leaving both at 1 keeps the scenario's hash as it was before they
-    # existed (they are left out of it then).
+    # existed (they are left out of it then), as does a scenario without a family.
     detail_plans: Annotated[int, Field(ge=0, le=MAX_COUNT)] = 1
     detail_rollouts: Annotated[int, Field(ge=0, le=MAX_COUNT)] = 1
 
@@ -130,6 +167,8 @@ class PlanningConfig(Strict):
             for name in ("detail_plans", "detail_rollouts"):
                 if out.get(name) == 1:
                     out.pop(name)
+            if out.get("family", 0) is None:
+                out.pop("family")
         return out
 
     @field_validator("planner", mode="before")
@@ -146,6 +185,9 @@ class PlanningConfig(Strict):
             self._variant_planner(v)  # its overrides are valid settings of the scenario's planner
         if not self.goals and self.random_goals is None:
             raise ValueError("give goals, random_goals or both")
+        if self.family is not None and self.family.mouth_offset_deg is not None and not any(
+                ob.horseshoe is not None for g in self.goals for ob in g.obstacles):
+            raise ValueError("family.mouth_offset_deg: the mouth rule needs a horseshoe among the goals' obstacles")
         return self
 
     def planner_for(self, variant: str) -> PlannerConfig:

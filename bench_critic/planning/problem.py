@@ -43,7 +43,7 @@ class Problem:
     success_radius: float | None = None
     load_range: tuple[np.ndarray, np.ndarray] | None = None  # per load dimension (low, high) for sampling
     name: str = "problem"
-    extras: dict = field(default_factory=dict)
+    extras: dict = field(default_factory=dict)  # plain json facts written into spec(), e.g. a family's layout
 
     def __post_init__(self):
         object.__setattr__(self, "start", np.asarray(self.start, dtype=float))
@@ -77,7 +77,7 @@ class Problem:
         return self.goal_distance(xy) <= (self.goal_radius if radius is None else radius)
 
     def spec(self, goal: int = 0) -> dict:
-        """The problem as plain json (what reports and the recording draw)."""
-        return {"goal": goal, "start": self.start[:2].tolist(), "goal_center": self.goal_center.tolist(),
+        """The problem as plain json (what reports and the recording draw), with its ``extras`` (a family's layout)."""
+        return {"goal": goal, **self.extras, "start": self.start[:2].tolist(), "goal_center": self.goal_center.tolist(),
                 "goal_radius": self.goal_radius, "success_radius": self.success_radius or self.goal_radius,
                 "obstacles": [ob.spec() for ob in self.obstacles], "workspace": self.workspace.spec()}

@@ -4,7 +4,9 @@ Inputs in the run directory: ``manifest.json``, the tables ``plans`` (one row pe
 row per open-loop rollout of a solved plan) and ``paths`` (planned and rolled-out object positions), and
 ``problem.json`` (start, goal, obstacles and workspace mask per goal). Unsolved plans have no rollouts and
 no paths. Outputs: ``summary`` and ``paired`` (parquet + csv + tex), ``table1.md/.csv/.tex``, ``plans.png``,
-``success.png`` (each with its PDF twin) and ``report.md``.
+``success.png`` (each with its PDF twin) and ``report.md``; for a family of layouts (``problem.json`` names each
+goal's layout) also ``family`` and ``family_layouts`` (reports/family.py: the verdict over the layouts and the
+difference per layout).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import numpy as np
 import pandas as pd
 
 from bench_critic.reports.common import fmt_interval, fmt_number, report_header, save_fig, write_report
+from bench_critic.reports.family import family_comparison, family_markdown, layout_differences, layouts_of
 from bench_critic.reports.latex import write_latex, write_report_table
 from bench_critic.reports.planning_figures import anytime_figure, plans_figure, success_figure
 from bench_critic.reports.planning_stats import (
@@ -28,6 +31,9 @@ from bench_critic.tracking.atomic import atomic_write, atomic_write_text
 from bench_critic.tracking.rundir import read_manifest
 from bench_critic.tracking.schemas import FAILURES, HAND_POSES, PATHS, PLANS, ROLLOUTS
 from bench_critic.tracking.tables import read_table
+
+# A family run's plans figure draws the goals of its first layouts only (every layout is in the recording).
+FIGURE_LAYOUTS = 3
 
 # --- Table I ------------------------------------------------------------------------------------------------
 
@@ -207,7 +213,9 @@ def write_planning_report(run_dir: str | Path) -> str:
     write_table1_tex(summary, run_dir / "table1.tex")
     md_table = _table1_markdown(summary)
     atomic_write_text(run_dir / "table1.md", "\n".join(md_table) + "\n")
-    save_fig(plans_figure(summary, paths, rollouts, plans, problems), run_dir / "plans.png")
+    layouts = layouts_of(problems)  # a family of layouts (planning.family): its plans figure shows the first few
+    shown = summary if not layouts else summary[summary["goal"].map(lambda g: layouts.get(int(g), -1) < FIGURE_LAYOUTS)]
+    save_fig(plans_figure(shown, paths, rollouts, plans, problems), run_dir / "plans.png")
     save_fig(success_figure(summary), run_dir / "success.png")
     traces = {r.plan_id: json.loads(r.best_cost_trace) if isinstance(r.best_cost_trace, str) else []
               for r in plans.itertuples(index=False)}
@@ -216,6 +224,13 @@ def write_planning_report(run_dir: str | Path) -> str:
     lines = report_header(manifest, "Planning with competency-aware cost", run_dir)
     paired = paired_comparison(plans, rollouts, seed=int(manifest.get("seed", 0)))
     write_report_table(paired, run_dir / "paired", PAIRED_HEADERS, PAIRED_FORMATS)
+    family_lines = []
+    if layouts:
+        family = family_comparison(plans, rollouts, layouts, seed=int(manifest.get("seed", 0)))
+        per_layout = layout_differences(plans, rollouts, layouts, seed=int(manifest.get("seed", 0)))
+        write_report_table(family, run_dir / "family")
+        write_report_table(per_layout, run_dir / "family_layouts")
+        family_lines = family_markdown(family, per_layout)
     lines += [f"{len(plans)} plans ({int((plans['status'] == 'solved').sum())} solved) over "
               f"{summary['goal'].nunique()} goals and {summary['variant'].nunique()} variants; "
               f"{rollouts['plan_id'].nunique()} plans were rolled out open loop on the simulated hand "
@@ -224,7 +239,7 @@ def write_planning_report(run_dir: str | Path) -> str:
               "rollouts' and the plan's object positions (mean over successful rollouts; NA where none "
               "succeeded), each with n and a 95 % interval. Of the two success intervals the bootstrap over "
               "plans is the honest one (rollouts of one plan are correlated); the Wilson interval counts "
-              "rollouts as independent.", "", *md_table, "", *_paired_markdown(paired, rollouts),
+              "rollouts as independent.", "", *md_table, "", *_paired_markdown(paired, rollouts), *family_lines,
               "Failed rollouts by outcome:", "",
               "| goal | variant | rollouts | " + " | ".join(FAILURES) + " | other | no RMSE | median time to "
               "first solution (s) |", "| --- | --- | --- | " + " | ".join("---" for _ in FAILURES) +
@@ -235,7 +250,8 @@ def write_planning_report(run_dir: str | Path) -> str:
                      + f" | {r['n_other_failure']} | {r['n_missing_rmse']} | "
                      f"{fmt_number(r['median_time_to_first_s'], 2)} |")
     lines += ["", "Plans (black) and their rollouts (blue: reached the goal, red: failed) over the workspace "
-              "(yellow), obstacles grey, goal magenta (success radius dashed), start white (paper Figs. 4, 7):", "",
+              "(yellow), obstacles grey, goal magenta (success radius dashed), start white (paper Figs. 4, 7)"
+              + (f"; the goals of the first {FIGURE_LAYOUTS} layouts" if layouts else "") + ":", "",
               "![plans](plans.png)", "", "![success rate](success.png)", "",
               "Anytime behaviour: share of plans solved, best cost relative to each plan's final best, and the best "
               "solution's path length over the search's wall time (median and interquartile band over plans):", "",

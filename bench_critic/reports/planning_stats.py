@@ -80,6 +80,13 @@ def plan_summary(plans: pd.DataFrame, rollouts: pd.DataFrame, seed: int = 0) -> 
     return pd.DataFrame(rows)
 
 
+def plan_rates(plans: pd.DataFrame, rollouts: pd.DataFrame) -> pd.DataFrame:
+    """``plans`` with ``rate``: the share of each plan's rollouts that reached the goal (0 for an unsolved plan: it
+    did not get there) -- what the paired comparisons count per plan."""
+    rate = rollouts.assign(success=rollouts["success"].astype(bool)).groupby("plan_id")["success"].mean()
+    return plans.assign(rate=plans["plan_id"].map(rate).fillna(0.0).astype(float))
+
+
 def paired_comparison(plans: pd.DataFrame, rollouts: pd.DataFrame, seed: int = 0) -> pd.DataFrame:
     """Each variant against the baseline (STANDARD, else the first variant), paired by (goal, plan seed).
 
@@ -91,8 +98,7 @@ def paired_comparison(plans: pd.DataFrame, rollouts: pd.DataFrame, seed: int = 0
     """
     variants = _variant_order(plans)
     baseline = "STANDARD" if "STANDARD" in variants else variants[0]
-    rate = rollouts.assign(success=rollouts["success"].astype(bool)).groupby("plan_id")["success"].mean()
-    per_plan = plans.assign(rate=plans["plan_id"].map(rate).fillna(0.0).astype(float))
+    per_plan = plan_rates(plans, rollouts)
     wide = per_plan.pivot_table(index=["goal", "plan_seed"], columns="variant", values="rate", aggfunc="first")
     rows = []
     for v in variants:
