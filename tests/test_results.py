@@ -14,7 +14,9 @@ from bench_critic.tracking.rundir import read_manifest
 
 from conftest import ROOT
 
-RESULTS = sorted(p for p in (ROOT / "results").glob("*/default") if (p / "manifest.json").is_file())
+# Each study's default-profile result, and its run on the real hand's recordings (``real-t42``) where there is one.
+RESULTS = sorted(p for pattern in ("*/default", "*/real-t42") for p in (ROOT / "results").glob(pattern)
+                 if (p / "manifest.json").is_file())
 PLANNING = [p for p in RESULTS if read_manifest(p)["kind"] in ("planning", "plan_ranking")]
 # Reports whose rebuild takes long (bootstrap intervals over many plans) are rebuilt by tests/test_kinds.py's
 # shrunk runs instead; the others are rebuilt here from the committed files.
@@ -25,7 +27,8 @@ def test_there_are_committed_results():
     assert len(RESULTS) >= 10 and len(PLANNING) >= 4
 
 
-@pytest.mark.parametrize("result", [p for p in RESULTS if p.parent.name not in SLOW], ids=lambda p: p.parent.name)
+@pytest.mark.parametrize("result", [p for p in RESULTS if p.parent.name not in SLOW],
+                         ids=lambda p: p.parent.name if p.name == "default" else f"{p.parent.name}/{p.name}")
 def test_a_committed_report_rebuilds_byte_identically(result, tmp_path):
     out = tmp_path / "rebuilt"
     assert main(["report", str(result), "--out", str(out)]) == 0
