@@ -11,6 +11,7 @@ from bench_critic.data.config import DataConfig
 from bench_critic.data.policy import random_actions
 from bench_critic.hand.config import HandConfig
 from bench_critic.hand.hand import CompliantHand, Failure
+from bench_critic.hand.observation import observe
 from bench_critic.hand.spec import TWO_FINGER_SPEC
 from bench_critic.seeding import stream
 
@@ -41,14 +42,20 @@ def run_episode(task: EpisodeTask) -> pd.DataFrame:
     """Reset the hand with episode ``index``'s seed, apply its random actions until failure or the cap.
 
     Episode i always draws from the streams ("data", i, 0) for the reset and ("data", i, 1) for the
-    actions, so its content does not depend on which worker runs it or what ran before.
+    actions, so its content does not depend on which worker runs it or what ran before. With the hand's
+    ``observation`` model on, the table's states are the observed ones (drawn from ("data", i, 2)), as a
+    recording of the real hand holds camera readings; the failure and its labels are the hand's, from the
+    true trajectory.
     """
     actions = random_actions(task.data.policy, task.data.max_steps,
                              np.random.default_rng(stream(task.seed, "data", task.index, 1)))
     with CompliantHand(task.hand, hand_seed(task.seed)) as hand:
         hand.reset(stream(task.seed, "data", task.index, 0))
         traj = hand.rollout(actions)
-    return episode_table(task.index, traj.states, traj.actions, traj.failure, task.data.failure_label_before)
+    states = traj.states
+    if task.hand.observation is not None and task.hand.observation.enabled:
+        states = observe(states, task.hand.observation, np.random.default_rng(stream(task.seed, "data", task.index, 2)))
+    return episode_table(task.index, states, traj.actions, traj.failure, task.data.failure_label_before)
 
 
 def episode_table(index: int, states: np.ndarray, actions: np.ndarray, failure: Failure,

@@ -6,7 +6,10 @@ outcome is the first of: ``collision`` (the object's centre enters an obstacle -
 themselves, without the planner's clearance), ``drop`` / ``overload`` / ``limit`` (the hand's failure),
 ``missed_goal`` (the path ends farther than the success radius from the goal centre), else ``success``.
 The tracking error is the RMSE (mm) between the rollout's and the plan's object positions over the
-steps both have (a rollout cut short by a failure is compared over its own steps).
+steps both have (a rollout cut short by a failure is compared over its own steps). With the hand's
+``observation`` model on, positions and states are the observed ones (rollout k's draws from
+``stream(seed, "rollout_observation", *stream_index, k)``), so that collision, goal and tracking error are
+measured as a camera would measure them; the failure is the hand's own, and the poses stay true.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import numpy as np
 from bench_critic.data.episodes import hand_seed
 from bench_critic.hand.config import HandConfig
 from bench_critic.hand.hand import CompliantHand, Failure
+from bench_critic.hand.observation import observe
 from bench_critic.planning.geometry import obstacle_clearance
 from bench_critic.planning.problem import Problem
 from bench_critic.seeding import stream
@@ -64,13 +68,16 @@ def roll_out(hand_config: HandConfig, seed: int, actions: np.ndarray, planned: n
     hand's pose at every step and its geometry (what the recording draws the hand from); recording them does not
     change the trajectory."""
     out = []
+    obs = hand_config.observation if hand_config.observation is not None and hand_config.observation.enabled else None
     with CompliantHand(hand_config, hand_seed(seed)) as hand:
         for k in range(count):
             hand.reset(stream(seed, "rollout", *stream_index, k))
             record = k < poses
             traj = hand.rollout(actions, poses=record)
-            xy = traj.states[:, :2]
-            out.append(Rollout(k, outcome_of(xy, traj.failure, problem), xy, traj.states,
+            states = traj.states if obs is None else observe(
+                traj.states, obs, np.random.default_rng(stream(seed, "rollout_observation", *stream_index, k)))
+            xy = states[:, :2]
+            out.append(Rollout(k, outcome_of(xy, traj.failure, problem), xy, states,
                                tracking_rmse(xy, planned), float(problem.goal_distance(xy[-1])),
                                traj.poses, hand.geometry() if record else None))
     return out

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from pydantic import BaseModel, field_validator, model_validator
+from pydantic import BaseModel, field_validator, model_serializer, model_validator
 
 from bench_critic.config_base import Fraction, PositiveFloat, PositiveInt, Strict, deep_merge
+from bench_critic.hand.observation import ObservationConfig
 from bench_critic.hand.params import HandParams, RelativeRanges
 from bench_critic.hand.spec import DEFAULT_HAND, HANDS, HandModel, SystemSpec, get_hand
 
@@ -105,6 +106,15 @@ class HandConfig(Strict):
     control: ControlConfig = ControlConfig()
     grasp: GraspConfig = GraspConfig()
     failure: FailureConfig = FailureConfig()
+    # What the data and the rollouts see of the state (bench_critic/hand/observation.py): None, the true state.
+    observation: ObservationConfig | None = None
+
+    @model_serializer(mode="wrap")
+    def _without_observation(self, handler):
+        out = handler(self)
+        if isinstance(out, dict) and (self.observation is None or not self.observation.enabled):
+            out.pop("observation", None)  # an unobserved hand's resolved form, hash and data key as before
+        return out
 
     @classmethod
     def for_model(cls, name: str = DEFAULT_HAND, **sections) -> HandConfig:
