@@ -277,6 +277,9 @@ def test_the_paired_tost():
     assert paired_tost(np.full(5, 12.0), 10.0)["equivalent"] is False
     assert paired_tost(np.zeros(6), 10.0)["equivalent"] is False  # no spread: nothing shown, however close
     assert np.isnan(paired_tost([3.0], 10.0)["p"])
+    # Layout means that vary less than their pairs' noise predicts: the floor keeps the interval honest.
+    assert paired_tost(close, 10.0)["equivalent"] and not paired_tost(close, 10.0, min_se=8.0)["equivalent"]
+    assert paired_tost(close, 10.0, min_se=8.0)["ci_high"] > 10.0
 
 
 # ------------------------------------------------------------------ shipped scenarios unchanged

@@ -31,13 +31,16 @@ def layouts_of(problems: dict[int, dict]) -> dict[int, int]:
     return {g: int(p["layout"]) for g, p in problems.items() if "layout" in p}
 
 
-def paired_tost(differences, margin: float, alpha: float = 0.05) -> dict:
+def paired_tost(differences, margin: float, alpha: float = 0.05, min_se: float = 0.0) -> dict:
     """Two one-sided t tests that the mean of ``differences`` (paired differences, or clusters' mean differences)
     lies within (-margin, margin): ``p`` (the larger one-sided p), the 1 - 2 alpha t interval (``ci_low/high``:
     equivalence is shown exactly when it lies inside the margins), ``df`` and ``equivalent`` (p < alpha). Non-finite
     values are dropped. Without any spread the t interval is undefined and equivalence is not shown (p NaN): unlike
     ``paper_anchor.tost_welch``, which takes such a mean as known, because identical differences over a family's
-    few layouts (every plan of both arms succeeding, say) say more about too few units than about none varying."""
+    few layouts (every plan of both arms succeeding, say) say more about too few units than about none varying.
+    ``min_se``: a floor under the standard error (a family passes its pairs' own standard error: with few layouts,
+    layout means that happen to vary less than their pairs' noise predicts would otherwise give too narrow an
+    interval)."""
     d = np.asarray(differences, dtype=float).ravel()
     d = d[np.isfinite(d)]
     out = {"diff": float(d.mean()) if len(d) else float("nan"), "margin": float(margin), "p": float("nan"),
@@ -45,6 +48,7 @@ def paired_tost(differences, margin: float, alpha: float = 0.05) -> dict:
     if len(d) < 2:
         return out
     mean, se, df = float(d.mean()), float(d.std(ddof=1) / np.sqrt(len(d))), len(d) - 1
+    se = max(se, float(min_se)) if se > 0 else se
     if se == 0:
         out.update(ci_low=mean, ci_high=mean, df=float(df))
         return out
@@ -144,7 +148,9 @@ def family_comparison(plans: pd.DataFrame, rollouts: pd.DataFrame, layouts: dict
         diff, lo, hi = clustered_bootstrap_ci(d, lay, seed=seed)
         flipped = paired_difference(np.array([g.sum() for g in groups]), np.zeros(len(groups)), seed=seed)
         loose = paired_difference(both[v].to_numpy(float), both[baseline].to_numpy(float), seed=seed)
-        tost = paired_tost(means, margin, alpha)
+        # The layouts' mean differences, their standard error never below the pairs' own (taken as independent).
+        pair_se = float(d.std(ddof=1) / np.sqrt(len(d))) if len(d) > 1 else 0.0
+        tost = paired_tost(means, margin, alpha, min_se=pair_se)
         sd = float(means.std(ddof=1)) if len(means) > 1 else float("nan")
         # The within-layout noise in a layout's mean; not estimable with one pair per layout (tau NaN then).
         within = np.mean([g.var(ddof=1) / len(g) for g in groups if len(g) > 1]) if len(d) > len(ids) else np.nan
@@ -206,7 +212,8 @@ def family_markdown(family: pd.DataFrame, per_layout: pd.DataFrame) -> list[str]
              f"layout in `problem.json`). Each arm against {base} over every layout's plan pairs (same goal, planner "
              "seed and rollout seeds), with the layouts as clusters: the mean difference in success with a two-stage "
              "bootstrap interval (layouts resampled, then pairs within each), a sign-flip permutation p flipping "
-             f"whole layouts, and a TOST at +/- {margin} points on the layouts' mean differences (its 90 % interval). "
+             f"whole layouts, and a TOST at +/- {margin} points on the layouts' mean differences (its 90 % interval; "
+             "its standard error never below the pairs' own, taken as independent). "
              "Verdict: better / worse where p < 0.05, else equivalent where the TOST shows it, else undecided with "
              "the pairs (at this run's pairs per layout, normal approximation) that would decide it. The pairs "
              "taken as independent (last columns) show what ignoring the layouts would claim.", "",
