@@ -159,7 +159,10 @@ def family_comparison(plans: pd.DataFrame, rollouts: pd.DataFrame, layouts: dict
             het = float(stats.f_oneway(*groups).pvalue) if len(groups) > 1 and len(d) > len(groups) else float("nan")
         except ValueError:
             het = float("nan")
-        to_differ, to_equate = _pairs_needed(diff, sd, len(d) / max(len(ids), 1), margin, alpha, power)
+        # The layouts' spread as the TOST takes it: never below what the pairs' own noise gives a layout's mean.
+        floor_sd = pair_se * np.sqrt(len(ids)) if np.isfinite(sd) else sd
+        to_differ, to_equate = _pairs_needed(diff, max(sd, floor_sd) if np.isfinite(sd) else sd,
+                                             len(d) / max(len(ids), 1), margin, alpha, power)
         says = verdict(diff, flipped["p_value"], tost["equivalent"], alpha)
         needed = np.nanmin([to_differ, to_equate]) if says == "undecided" and (
             np.isfinite(to_differ) or np.isfinite(to_equate)) else float("nan")
