@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from bench_critic.real.instrument import parse_authors_results
 from bench_critic.real.plan_scoring import (
     OUTCOMES,
     clustered_intervals,
@@ -78,11 +79,7 @@ def authors_results(git_dir: Path, commit: str, sources: list[dict]) -> dict[str
         data = git(git_dir, "show", f"{commit}:{path}")
         sources.append({"repository": REPOSITORY, "path": path, "commit": commit, "bytes": len(data),
                         "sha256": hashlib.sha256(data).hexdigest()})
-        for line in data.decode().splitlines():
-            if ":" in line:
-                name, values = line.split(":", 1)
-                c, p = (float(v) for v in values.split(","))
-                out[name.strip().removesuffix("_plan")] = (c, p)
+        out.update(parse_authors_results(data.decode()))
     return out
 
 

@@ -89,7 +89,7 @@ def isrr_executions(git_dir: Path, commit: str) -> tuple[list, list[dict], list[
 def authors_check(git_dir: Path, commit: str, execs: list, sources: list[dict]) -> str:
     """Our complete rollouts (before leaving frozen ones out) against the authors' own per-plan "% not failed"
     (``hand_control/plans/results/{naive,robust}.txt``: ``<plan>_plan: <% not failed>, <% reached>``)."""
-    from bench_critic.real.instrument import execution_spread
+    from bench_critic.real.instrument import execution_spread, parse_authors_results
 
     theirs = {}
     for arm in ("naive", "robust"):
@@ -97,10 +97,7 @@ def authors_check(git_dir: Path, commit: str, execs: list, sources: list[dict]) 
         data = git(git_dir, "show", f"{commit}:{path}")
         sources.append({"repository": REPOSITORY, "path": path, "commit": commit, "bytes": len(data),
                         "sha256": hashlib.sha256(data).hexdigest()})
-        for line in data.decode().splitlines():
-            if ":" in line:
-                name, values = line.split(":", 1)
-                theirs[name.strip().removesuffix("_plan")] = float(values.split(",")[0])
+        theirs.update({name: not_failed for name, (not_failed, _) in parse_authors_results(data.decode()).items()})
     ours = {e.plan: 100 * execution_spread(e, max_frozen_share=1.1)["complete"] / len(e.rollouts) for e in execs}
     same = [p for p in ours if p in theirs and abs(ours[p] - theirs[p]) < 1e-9]
     differ = [f"{p} (ours {ours[p]:.0f} %, theirs {theirs.get(p, float('nan')):.0f} %)" for p in ours if p not in same]

@@ -250,6 +250,18 @@ class Executions:
     rollouts: tuple[np.ndarray, ...]  # each (L_k, 2)
 
 
+def parse_authors_results(text: str) -> dict[str, tuple[float, float]]:
+    """The authors' per-plan results (``hand_control/plans/results/{naive,robust}.txt``: one line per plan,
+    ``<plan>_plan: <% not failed>, <% reached>``) as plan name (without ``_plan``) -> (% not failed, % reached)."""
+    out = {}
+    for line in text.splitlines():
+        if ":" in line:
+            name, values = line.split(":", 1)
+            not_failed, reached = (float(v) for v in values.split(","))
+            out[name.strip().removesuffix("_plan")] = (not_failed, reached)
+    return out
+
+
 def read_isrr_plan(plan_pkl: str | Path, traj_txt: str | Path, system: str = "real") -> Executions:
     """An ISRR plan of ``avishais/t42_autonomous_system`` (``hand_control/plans/ISRR_submission``): the rollouts
     of ``*_plan.pkl`` (a list of (L, 4) arrays x, y, load 1, load 2; read by the restricted unpickler) and the
