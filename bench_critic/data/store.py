@@ -114,10 +114,15 @@ def load_imported(directory: str | Path) -> Dataset:
     metas = sorted(out.glob("dataset-*.json"))
     if len(metas) != 1:
         raise ValueError(f"{out}: not an imported recording (expected one dataset-N.json, found {len(metas)})")
-    meta = read_dataset_meta(metas[0])
-    table_path = metas[0].with_suffix(".parquet")
+    return _read_consolidated(metas[0].with_suffix(".parquet"), metas[0])
+
+
+def _read_consolidated(table_path: Path, meta_path: Path) -> Dataset:
+    """A consolidated table and its description, the table's sha256 and columns checked; ``ValueError`` saying
+    which check failed."""
+    meta = read_dataset_meta(meta_path)
     if not table_path.is_file() or sha256_file(table_path) != meta["sha256"]:
-        raise ValueError(f"{table_path}: missing or changed since the import (sha256 differs)")
+        raise ValueError(f"{table_path}: missing or changed since it was written (sha256 differs)")
     arrow = read_checked_table(table_path)
     if list(arrow.column_names) != list(COLUMNS):
         raise ValueError(f"{table_path}: columns {arrow.column_names}, expected {list(COLUMNS)}")
@@ -265,13 +270,7 @@ class Collector:
         if not (table_path.is_file() and meta_path.is_file()):
             return None
         try:
-            meta = read_dataset_meta(meta_path)
-            if meta["sha256"] != sha256_file(table_path):
-                return None
-            table = read_checked_table(table_path)
-            if list(table.column_names) != list(COLUMNS):
-                return None
-            return Dataset(table.to_pandas(), meta)
+            return _read_consolidated(table_path, meta_path)
         except (OSError, ValueError, pa.ArrowException, KeyError, TypeError, IndexError):
             return None
 
