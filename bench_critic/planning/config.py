@@ -111,6 +111,8 @@ class FamilySpec(Strict):
     mouth_offset_deg: tuple[float, float] | None = None
     # Draws tried per layout before the run is refused.
     max_tries: Annotated[int, Field(ge=1, le=MAX_COUNT)] = 2000
+    # The equivalence margin of the family's verdict (reports/family.py: a TOST at +/- this many points of success).
+    margin_pts: Annotated[float, Field(gt=0, le=100)] = 10.0
 
     @model_validator(mode="after")
     def _ranges(self) -> FamilySpec:
@@ -124,6 +126,15 @@ class FamilySpec(Strict):
             if not 0 <= lo <= hi <= 180:
                 raise ValueError(f"mouth_offset_deg: expected 0 <= low <= high <= 180, got [{lo}, {hi}]")
         return self
+
+    @model_serializer(mode="wrap")
+    def _default_margin_left_out(self, handler):
+        # The default margin is left out of the resolved form: every family scenario's hash (and so its runs and
+        # results) stays what it was before the margin was a setting.
+        out = handler(self)
+        if isinstance(out, dict) and out.get("margin_pts") == 10.0:
+            out.pop("margin_pts")
+        return out
 
 
 class WorkspaceSpec(Strict):

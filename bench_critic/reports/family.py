@@ -166,6 +166,7 @@ def family_comparison(plans: pd.DataFrame, rollouts: pd.DataFrame, layouts: dict
         says = verdict(diff, flipped["p_value"], tost["equivalent"], alpha)
         needed = np.nanmin([to_differ, to_equate]) if says == "undecided" and (
             np.isfinite(to_differ) or np.isfinite(to_equate)) else float("nan")
+        length, length_lo, length_hi, n_length, time_ratio = _length_and_time(plans, layouts, v, baseline, seed)
         rows.append({"variant": v, "baseline": baseline, "n_layouts": len(ids), "n_pairs": len(d),
                      "diff_pts": diff, "ci_low_pts": lo, "ci_high_pts": hi, "p_value": flipped["p_value"],
                      "p_pairs": loose["p_value"], "pairs_ci_low_pts": loose["ci_low"],
@@ -176,8 +177,33 @@ def family_comparison(plans: pd.DataFrame, rollouts: pd.DataFrame, layouts: dict
                      "layout_min_pts": float(means.min()) if len(means) else float("nan"),
                      "layout_max_pts": float(means.max()) if len(means) else float("nan"),
                      "layouts_better": int((means > 0).sum()), "layouts_worse": int((means < 0).sum()),
-                     "icc": intra_cluster_correlation(d, lay)["icc"], "heterogeneity_p": het})
+                     "icc": intra_cluster_correlation(d, lay)["icc"], "heterogeneity_p": het,
+                     "length_pairs": n_length, "length_diff_pct": length, "length_ci_low_pct": length_lo,
+                     "length_ci_high_pct": length_hi, "plan_time_ratio": time_ratio})
     return pd.DataFrame(rows)
+
+
+def _length_and_time(plans: pd.DataFrame, layouts: dict[int, int], v: str, baseline: str,
+                     seed: int) -> tuple[float, float, float, int, float]:
+    """Over the pairs both of whose plans are solved: the mean of the variant's planned path length relative to the
+    baseline's (per cent, 100 (len_v / len_base - 1)) with the layout-clustered interval, the pairs, and the ratio of
+    the median planning times (variant / baseline) over the same pairs."""
+    if not {"status", "path_length_mm", "plan_time_s"} <= set(plans.columns):
+        return float("nan"), float("nan"), float("nan"), 0, float("nan")
+    solved = plans[plans["status"].astype(str) == "solved"]
+    wide = solved.pivot_table(index=["goal", "plan_seed"], columns="variant",
+                              values=["path_length_mm", "plan_time_s"], aggfunc="first")
+    if ("path_length_mm", v) not in wide.columns or ("path_length_mm", baseline) not in wide.columns:
+        return float("nan"), float("nan"), float("nan"), 0, float("nan")
+    both = wide[[("path_length_mm", v), ("path_length_mm", baseline), ("plan_time_s", v),
+                 ("plan_time_s", baseline)]].dropna()
+    if not len(both):
+        return float("nan"), float("nan"), float("nan"), 0, float("nan")
+    rel = 100 * (both[("path_length_mm", v)] / both[("path_length_mm", baseline)] - 1).to_numpy(float)
+    lay = np.array([layouts.get(int(g), -1) for g, _ in both.index])
+    mean, lo, hi = clustered_bootstrap_ci(rel, lay, seed=seed)
+    ratio = float(both[("plan_time_s", v)].median() / both[("plan_time_s", baseline)].median())
+    return mean, lo, hi, len(both), ratio
 
 
 def _arms(wide: pd.DataFrame) -> tuple[str, list[str]]:
@@ -241,6 +267,15 @@ def family_markdown(family: pd.DataFrame, per_layout: pd.DataFrame) -> list[str]
                      f"{fmt_number(r['layout_min_pts'])} to {fmt_number(r['layout_max_pts'])} | "
                      f"{r['layouts_better']} / {r['layouts_worse']} | {fmt_number(r['icc'], 2)} | "
                      f"{fmt_number(r['heterogeneity_p'], 3)} |")
+    lines += ["", f"Planned path length against {base} over the pairs both of whose plans are solved (per cent, "
+              "100 (length / baseline's - 1), mean with the layouts-then-pairs interval) and the median planning time "
+              f"over the same pairs as a ratio to {base}'s (this run's machine and load):", "",
+              f"| variant | pairs solved by both | path length vs {base} (%) | 95 % CI, layouts then pairs | "
+              f"planning time / {base}'s (medians) |", "| --- | --- | --- | --- | --- |"]
+    for _, r in family.iterrows():
+        lines.append(f"| {r['variant']} | {r['length_pairs']} | {fmt_number(r['length_diff_pct'])} | "
+                     f"{fmt_interval(r['length_ci_low_pct'], r['length_ci_high_pct'])} | "
+                     f"{fmt_number(r['plan_time_ratio'], 2)} |")
     lines += ["", f"Per layout (success - {base}, points, 95 % bootstrap interval over the layout's pairs):", "",
               "| layout | " + " | ".join(family["variant"].astype(str)) + " |",
               "| --- | " + " | ".join("---" for _ in range(len(family))) + " |"]

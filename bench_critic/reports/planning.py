@@ -18,7 +18,13 @@ import numpy as np
 import pandas as pd
 
 from bench_critic.reports.common import fmt_interval, fmt_number, report_header, save_fig, write_report
-from bench_critic.reports.family import family_comparison, family_markdown, layout_differences, layouts_of
+from bench_critic.reports.family import (
+    MARGIN_PTS,
+    family_comparison,
+    family_markdown,
+    layout_differences,
+    layouts_of,
+)
 from bench_critic.reports.latex import write_latex, write_report_table
 from bench_critic.reports.planning_figures import anytime_figure, plans_figure, success_figure
 from bench_critic.reports.planning_stats import (
@@ -226,7 +232,9 @@ def write_planning_report(run_dir: str | Path) -> str:
     write_report_table(paired, run_dir / "paired", PAIRED_HEADERS, PAIRED_FORMATS)
     family_lines = []
     if layouts:
-        family = family_comparison(plans, rollouts, layouts, seed=int(manifest.get("seed", 0)))
+        margin = (((manifest.get("resolved") or {}).get("planning") or {}).get("family") or {}).get("margin_pts",
+                                                                                                   MARGIN_PTS)
+        family = family_comparison(plans, rollouts, layouts, margin=float(margin), seed=int(manifest.get("seed", 0)))
         per_layout = layout_differences(plans, rollouts, layouts, seed=int(manifest.get("seed", 0)))
         write_report_table(family, run_dir / "family")
         write_report_table(per_layout, run_dir / "family_layouts")
