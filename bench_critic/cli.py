@@ -91,6 +91,18 @@ def _executor(args: argparse.Namespace, sc):
     return kind, workers, make_executor(kind, workers, address=args.address or sc.execution.address)
 
 
+def _abort(executor) -> None:
+    """On an interrupt: stop the executor's workers now where it can (a process pool), rather than wait for the
+    tasks they are running."""
+    abort = getattr(executor, "abort", None)
+    if abort is not None:
+        abort()
+
+
+def _interrupt_on_sigterm(signum, frame):  # SIGTERM ends a run as Ctrl-C does: marked interrupted, workers stopped
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
 def _command(args: argparse.Namespace) -> str:
     return " ".join(["bench-critic", *sys.argv[1:]]) if args.command_line is None else args.command_line
 
@@ -107,6 +119,9 @@ def _cmd_collect(args: argparse.Namespace) -> int:
     try:
         collector = Collector(sc, args.cache_dir, executor, progress)
         dataset = collector.collect()
+    except KeyboardInterrupt:
+        _abort(executor)
+        raise
     finally:
         progress.close()
         executor.close()
@@ -164,6 +179,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         with reusing(dataset):  # the kind's stages take these data, not a second read of the files
             kind.run(sc, run_dir, args.cache_dir, executor, progress)
     except KeyboardInterrupt:
+        _abort(executor)
         if run_dir is not None:
             run_dir.fail("interrupted", "interrupted by the user")
         raise
@@ -239,10 +255,24 @@ def _cmd_instrument(args: argparse.Namespace) -> int:
     return 0
 
 
+def _report_builder(run_dir: str, manifest: dict):
+    """The scenario kind, or the script-made study (bench_critic.reports.studies), whose report builder rebuilds
+    ``run_dir``."""
+    from bench_critic.experiments import KINDS
+    from bench_critic.reports.studies import STUDIES
+
+    name = manifest.get("kind")
+    if name in KINDS:
+        return KINDS.get(name)
+    if name in STUDIES:
+        return STUDIES.get(name)
+    raise ScenarioError(f"{run_dir}/manifest.json: kind: {name!r} is neither a scenario kind "
+                        f"({', '.join(KINDS.names())}) nor a script-made study ({', '.join(STUDIES.names())})")
+
+
 def _cmd_report(args: argparse.Namespace) -> int:
     import shutil
 
-    from bench_critic.experiments import get_kind
     from bench_critic.tracking.rundir import read_manifest
 
     for run_dir in args.run_dirs:
@@ -255,10 +285,10 @@ def _cmd_report(args: argparse.Namespace) -> int:
         if args.out:  # the stored results copied (cells and recording left behind), the report built there
             target = Path(args.out) / Path(run_dir).resolve().name if len(args.run_dirs) > 1 else Path(args.out)
             shutil.copytree(run_dir, target, dirs_exist_ok=True, ignore=shutil.ignore_patterns("cells", "*.rrd"))
-        kind = get_kind(manifest["kind"])
+        kind = _report_builder(run_dir, manifest)
         kind.report(target)
         print(f"{run_dir}: report rebuilt{f' in {target}' if args.out else ''}")
-        if args.recording and kind.record is not None:
+        if args.recording and getattr(kind, "record", None) is not None:
             size = kind.record(target)
             print(f"{target}/recording.rrd: rewritten from the tables ({size / 2**20:.1f} MB)")
     return 0
@@ -407,6 +437,12 @@ def main(argv: list[str] | None = None) -> int:
     if getattr(args, "workers", None) is not None and args.workers < 1:
         print(f"bench-critic: error: --workers must be at least 1, got {args.workers}", file=sys.stderr)
         return 2
+    import signal
+    import threading
+
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _interrupt_on_sigterm)
     try:
         return args.func(args)
     except ScenarioError as err:
@@ -422,6 +458,9 @@ def main(argv: list[str] | None = None) -> int:
         print("bench-critic: interrupted; finished work is kept and the same command resumes from it",
               file=sys.stderr)
         return 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

@@ -64,6 +64,17 @@ class LocalExecutor:
     def close(self) -> None:
         self._pool.shutdown(wait=True, cancel_futures=True)
 
+    def abort(self) -> None:
+        """Stop now, on an interrupt: the queued tasks cancelled and the worker processes terminated, not waited for
+        (their tasks' finished results were already taken; what they were doing is redone on ``--resume``)."""
+        processes = list((getattr(self._pool, "_processes", None) or {}).values())
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        for proc in processes:
+            if proc.is_alive():
+                proc.terminate()
+        for proc in processes:
+            proc.join(timeout=10)
+
 
 class RayExecutor:
     """Tasks on Ray: a local Ray instance of ``workers`` CPUs, or the cluster at ``address``."""

@@ -105,3 +105,56 @@ def test_a_run_killed_during_its_collection_resumes_to_an_uninterrupted_runs_tab
     assert len(resumed["plans"]) == 1 and len(resumed["rollouts"]) == 1
     for name, table in uninterrupted.items():
         pd.testing.assert_frame_equal(resumed[name], table, obj=name)
+
+
+def _children(pid: int) -> list[int]:
+    """The processes whose parent is ``pid`` (from /proc)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def test_sigterm_stops_a_run_and_its_worker_processes_and_the_run_resumes(tmp_path):
+    """SIGTERM to the run alone (not its process group): it stops as Ctrl-C does, terminating its pool's workers
+    instead of waiting for their tasks or leaving them behind, and ``--resume`` then completes it."""
+    out, cache = tmp_path / "termed", tmp_path / "cache"
+    cmd = [a if a != "1" or i == 0 or command(out)[i - 1] != "--workers" else "2" for i, a in enumerate(command(out))]
+    assert cmd[cmd.index("--workers") + 1] == "2"
+    with open(tmp_path / "termed.log", "w") as log:
+        proc = subprocess.Popen(cmd, cwd=tmp_path, env=environment(cache), stdout=log, stderr=log,
+                                start_new_session=True)
+        try:
+            deadline = time.monotonic() + 300
+            while len(episode_files(cache)) < 1:
+                assert proc.poll() is None, (tmp_path / "termed.log").read_text()
+                assert time.monotonic() < deadline, "no episode collected in 300 s"
+                time.sleep(0.05)
+            workers = [c for c in _children(proc.pid) if "spawn_main" in Path(f"/proc/{c}/cmdline").read_text()]
+            assert len(workers) == 2
+            proc.send_signal(signal.SIGTERM)
+            code = proc.wait(timeout=60)
+        finally:
+            os.killpg(proc.pid, signal.SIGKILL) if proc.poll() is None else None
+    log = (tmp_path / "termed.log").read_text()
+    assert code == 130 and "interrupted; finished work is kept" in log
+    deadline = time.monotonic() + 15
+    while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not any(_alive(w) for w in workers)
+    res = run(out, cache, "--resume")
+    assert read_manifest(out)["status"] == "complete", res.stderr
+    assert len(episode_files(cache)) == EPISODES and temporaries(cache, out) == []
