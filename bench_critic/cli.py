@@ -270,6 +270,17 @@ def _report_builder(run_dir: str, manifest: dict):
                         f"({', '.join(KINDS.names())}) nor a script-made study ({', '.join(STUDIES.names())})")
 
 
+def _record_recording_size(run_dir: Path, size: int) -> None:
+    """The manifest's ``recording_bytes`` (what ``replay`` and the committed results' check read) set to the size of
+    the recording just rewritten."""
+    from bench_critic.tracking.atomic import atomic_write_json
+    from bench_critic.tracking.rundir import MANIFEST, read_manifest
+
+    manifest = read_manifest(run_dir)
+    if manifest.get("recording_bytes") != size:
+        atomic_write_json(run_dir / MANIFEST, {**manifest, "recording_bytes": size})
+
+
 def _cmd_report(args: argparse.Namespace) -> int:
     import shutil
 
@@ -290,6 +301,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
         print(f"{run_dir}: report rebuilt{f' in {target}' if args.out else ''}")
         if args.recording and getattr(kind, "record", None) is not None:
             size = kind.record(target)
+            _record_recording_size(target, size)
             print(f"{target}/recording.rrd: rewritten from the tables ({size / 2**20:.1f} MB)")
     return 0
 

@@ -125,6 +125,9 @@ def test_the_readme_main_command_makes_a_complete_run(quick_cache, quick_data, t
     assert main(["instrument", str(out), "--cache-dir", str(quick_cache)]) == 0
     assert "Hand: padded" in (out / "report.md").read_text()
     assert not (tmp_path / "elsewhere" / "cells").exists()
+    assert main(["report", str(out), "--out", str(tmp_path / "rerecorded"), "--recording"]) == 0
+    size = (tmp_path / "rerecorded" / "recording.rrd").stat().st_size
+    assert read_manifest(tmp_path / "rerecorded")["recording_bytes"] == size  # the size of the recording rewritten
     assert main(["replay", str(out), "--print-only"]) == 0
     assert str(out / "recording.rrd") in capsys.readouterr().out
 
