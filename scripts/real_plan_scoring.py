@@ -9,14 +9,17 @@ trains the transition model and the critics on the imported real cyl35 recording
 clone of ``avishais/t42_autonomous_system`` (a bare git directory is enough; files are extracted to a temporary
 folder and read there), scores each plan along its segments with every critic, and writes under ``--out``:
 ``scores.csv`` (one row per plan: facts, outcomes, scores), ``ranking.csv`` (one row per scorer, outcome and
-statistic) and ``README.md``. Computation: ``bench_critic/real/plan_scoring.py``. No raw data are written.
+statistic, with its bootstrap interval over plans), ``clustered.csv`` (the same over goals), ``manifest.json``
+(the set-up, the entries skipped, the cross-check with the authors' results files, the power analysis and each
+source file's repository, path, commit and sha256; written last) and ``README.md``, which ``bench-critic report
+DIR`` rebuilds from the others alone (``bench_critic/reports/real_plan_scoring.py``). Computation:
+``bench_critic/real/plan_scoring.py``. No raw data are written.
 """
 
 from __future__ import annotations
 
 import argparse
 import hashlib
-import platform
 import shlex
 import subprocess
 import sys
@@ -24,7 +27,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 from bench_critic.real.instrument import parse_authors_results
@@ -37,8 +39,9 @@ from bench_critic.real.plan_scoring import (
     read_plans,
     rollout_outcomes,
 )
+from bench_critic.reports.real_plan_scoring import rebuild
+from bench_critic.reports.studies import write_study_manifest
 from bench_critic.tracking.atomic import atomic_write_text
-from bench_critic.tracking.provenance import git_state, host_info
 
 REPOSITORY = "avishais/t42_autonomous_system"
 ISRR_DIR = "hand_control/plans/ISRR_submission"
@@ -46,7 +49,6 @@ RESULTS = ("hand_control/plans/results/naive.txt", "hand_control/plans/results/r
 SCENARIO, PROFILE = "scenarios/critic_data_sweep.yaml", "quick"
 CRITIC_NAMES = ("CRITIC", "H-CRITIC", "H-CRITIC-R", "H-CRITIC-A", "EXACT-GP", "ENSEMBLE", "MC-DROPOUT")
 SEED = 0
-SHOWN = {"planned steps": "planned steps", "path length (mm)": "path length (mm)"}
 
 
 def git(git_dir: Path, *args: str) -> bytes:
@@ -83,8 +85,9 @@ def authors_results(git_dir: Path, commit: str, sources: list[dict]) -> dict[str
     return out
 
 
-def cross_check(plans, theirs: dict) -> str:
-    """Our completion and goal-reach shares, counting frozen rollouts as the authors did, against theirs."""
+def cross_check(plans, theirs: dict) -> dict:
+    """Our completion and goal-reach shares, counting frozen rollouts as the authors did, against theirs: the
+    manifest's ``cross_check`` (``plans``, ``same``: how many equal, ``differ``: one line per plan that does not)."""
     same, differ = 0, []
     for p in plans:
         o = rollout_outcomes(p.executions, p.goal, max_frozen_share=1.1)
@@ -94,31 +97,19 @@ def cross_check(plans, theirs: dict) -> str:
             same += 1
         else:
             differ.append(f"{p.name} (ours {ours[0]:.0f} / {ours[1]:.0f} %, theirs {t})")
-    return (f"Counting frozen rollouts as the authors did, our complete and goal-reaching shares equal their "
-            f"results files' (% not failed, % reached goal) for {same} of {len(plans)} plans"
-            + (f"; differ: {'; '.join(differ)}" if differ else "") + ".")
+    return {"plans": len(plans), "same": same, "differ": differ}
 
 
-def fmt(v: float, lo: float, hi: float) -> str:
-    if not np.isfinite(v):
-        return "--"
-    return f"{v:+.2f} [{lo:+.2f}, {hi:+.2f}]" if np.isfinite(lo) else f"{v:+.2f}"
-
-
-def ranking_markdown(ranking: pd.DataFrame, scorers: list[str]) -> list[str]:
-    cols = [("rmse_authors_mm", "spearman"), ("rmse_ours_mm", "spearman"), ("miss_rate", "spearman"),
-            ("miss_rate", "auc"), ("failure_rate", "spearman"), ("failure_rate", "auc")]
-    head = ["Spearman, RMSE to authors' prediction", "Spearman, RMSE to our model's", "Spearman, miss rate",
-            "AUC, goal missed", "Spearman, failure rate", "AUC, failed"]
-    lines = ["| score | plans | " + " | ".join(head) + " |", "|---|---|" + "---|" * len(cols)]
-    for s in scorers:
-        d = ranking[ranking["score"] == s]
-        cells = []
-        for outcome, stat in cols:
-            r = d[(d["outcome"] == outcome) & (d["statistic"] == stat)]
-            cells.append(fmt(*r.iloc[0][["estimate", "low", "high"]]) if len(r) else "--")
-        lines.append(f"| {s} | {int(d['plans'].iloc[0])} | " + " | ".join(cells) + " |")
-    return lines
+def setup_facts(setup, sc) -> dict:
+    """What the README says about the data each part trained on (counts only: the manifest's ``setup``)."""
+    ds = setup.dataset.table
+    return {"recorded_episodes": int(ds["episode"].nunique()), "recorded_steps": len(ds),
+            "model_episodes": len(setup.model_episodes),
+            "model_transitions": int(ds["episode"].isin(setup.model_episodes).sum()),
+            "critic_episodes": len(setup.train_episodes),
+            "critic_transitions": int(ds["episode"].isin(setup.train_episodes).sum()),
+            "critic_samples": len(setup.train), "n_range": list(sc.critics.n_range),
+            "n_history": sc.critics.n_history}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -157,142 +148,23 @@ def main(argv: list[str] | None = None) -> int:
                                                                                seed=SEED)}
                               for c in [f"{n}:mean_mm" for n in CRITIC_NAMES] + ["planned_steps", "path_length_mm"]
                               for o in OUTCOMES])
-    power = detectable_spearman(len(table))
 
     args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "manifest.json").unlink(missing_ok=True)  # a previous run's: the tables below replace its own
     atomic_write_text(args.out / "scores.csv", table.to_csv(index=False, float_format="%.6g"))
     atomic_write_text(args.out / "ranking.csv", ranking.to_csv(index=False, float_format="%.6g"))
     atomic_write_text(args.out / "clustered.csv", clustered.to_csv(index=False, float_format="%.6g"))
-    readme = report(args, sc, setup, table, rollouts, ranking, clustered, power, sources, skipped, check, n_max,
-                    time.time() - started)
-    atomic_write_text(args.out / "README.md", readme)  # last: the run is complete
+    command = "OMP_NUM_THREADS=1 python scripts/real_plan_scoring.py " + shlex.join(
+        sys.argv[1:] if argv is None else argv)
+    # last: its presence marks the study complete, and with the tables it is all the report reads
+    write_study_manifest(args.out, "real_plan_scoring", command, sources, started, scenario=SCENARIO,
+                         profile=PROFILE, recorded=args.recorded, cache_dir=str(args.cache_dir),
+                         samples=args.samples, resamples=args.resamples, seed=SEED, critics=list(CRITIC_NAMES),
+                         setup=setup_facts(setup, sc), keys={k: setup.keys[k] for k in ("data", "model")},
+                         skipped=skipped, cross_check=check, power=detectable_spearman(len(table)))
+    rebuild(args.out)
     print(f"wrote {args.out} ({time.time() - started:.0f} s)")
     return 0
-
-
-def report(args, sc, setup, table, rollouts, ranking, clustered, power, sources, skipped, check, n_max,
-           seconds) -> str:
-    g = git_state()
-    host = host_info()
-    ds = setup.dataset.table
-    n_model = int(ds["episode"].isin(setup.model_episodes).sum())
-    n_train = int(ds["episode"].isin(setup.train_episodes).sum())
-    scorers = ([f"{n}:{s}" for n in CRITIC_NAMES for s in ("mean_mm", "sum_mm")] + list(SHOWN)
-               + [f"{n}:sum_mm | steps" for n in CRITIC_NAMES])
-    cmd = "OMP_NUM_THREADS=1 python scripts/real_plan_scoring.py " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    lines = ["# Critics on real plan rollouts (issue 24, item 5)", "",
-             f"Made at commit `{g.get('commit')}`{' (with uncommitted changes)' if g.get('dirty') else ''} on "
-             f"{host.get('cpu')} ({host.get('cores')} cores, {platform.python_version()}), {seconds:.0f} s, with", "",
-             f"```bash\n{cmd}\n```", "",
-             "The authors' ISRR plans, each rolled out ten times open loop on the real hand, scored before execution "
-             "by each of our critics and ranked against what their rollouts did. Model and critics are trained on the "
-             "imported cyl35 recordings, not on these rollouts.", "",
-             "## Set-up", "",
-             f"- Scenario `{SCENARIO}`, profile `{PROFILE}`, `data.recorded={args.recorded}` (16 episodes, 6,954 "
-             f"steps at 2.5 Hz){', critics.samples=' + str(args.samples) if args.samples else ''}: the transition "
-             f"model trains on {len(setup.model_episodes)} H_model episodes ({n_model:,} transitions), the critics on "
-             f"Algorithm 1's {len(setup.train):,} samples (n in {list(sc.critics.n_range)}, n_h = "
-             f"{sc.critics.n_history}) from {len(setup.train_episodes)} H_critic episodes ({n_train:,} transitions; "
-             f"{len(setup.train) / n_train:.2f} samples per transition, drawn with replacement). Critics: "
-             f"{', '.join(CRITIC_NAMES)}.",
-             f"- Plans: {len(table)} ({(table['variant'] == 'naive').sum()} naive, "
-             f"{(table['variant'] == 'robust').sum()} robust) towards {table['goal'].nunique()} goals; "
-             f"{int(table['rollouts'].sum())} kept rollouts "
-             f"({int(table['frozen'].sum())} frozen ones left out). Skipped: " + "; ".join(skipped) + ".",
-             "- **Our step.** A plan's 10 Hz ticks map as the import maps a recording: 4 ticks per step, the step's "
-             "state the mean of its 4 predicted states (the authors' `_traj.txt`), its action the first tick's "
-             "x 1/1.5, loads x 15/280 with load 2's sign flipped; positions stay in the camera frame. N ticks make "
-             "ceil(N/4) states and one action fewer. The plans' actions are constant for 7-1,062 ticks, so taking the "
-             "first tick or the mean of 4 differs only at the 2-17 action changes per plan.",
-             f"- **Segments.** Each run of one action, split into ceil(L / {n_max}) near-equal pieces (the critics' "
-             f"trained n range is {list(sc.critics.n_range)}); each is scored from the predicted state at its start "
-             "with the 40 steps of plan actions before it (zero-padded at the plan's start) as history, by "
-             "`segment_scores` as our ranking study does. Scores: the mean (`mean_mm`) and the sum (`sum_mm`) of the "
-             "segment scores; `| steps`: the sum with the planned steps partialled out.",
-             "- **Outcomes** (each: larger is worse). RMSE of each kept rollout to the authors' predicted trajectory, "
-             "start-aligned, at 10 Hz (real/instrument.py's `rmse_to_plan_aligned_mm`), averaged over rollouts; the "
-             "same against our model's open-loop prediction of the plan from its first state at our step (the "
-             "rollout block-averaged as the import does); the miss rate: the share of rollouts whose last position is "
-             "not within 10 mm of the goal (the authors' `run_plans.py` rule, on the recorded frame, failed rollouts "
-             "included); the failure rate: the share not complete (more than 2 rows shorter than the trajectory). "
-             + check,
-             f"- **Statistics.** `reports/ranking.py`'s `ranking_table`: Spearman over plans, AUC at the rollout level "
-             f"(the chance that a missed / failed rollout's plan scores higher than a reaching / complete one's, ties "
-             f"half), 95 % percentile intervals from {args.resamples:,} bootstrap resamples of plans. A scorer that "
-             "ranks well has a positive Spearman and an AUC above 0.5.", "",
-             "## Outcomes", "",
-             f"Per plan (mean, range): RMSE to the authors' prediction {table['rmse_authors_mm'].mean():.1f} mm "
-             f"({table['rmse_authors_mm'].min():.1f}-{table['rmse_authors_mm'].max():.1f}), to ours "
-             f"{table['rmse_ours_mm'].mean():.1f} mm ({table['rmse_ours_mm'].min():.1f}-"
-             f"{table['rmse_ours_mm'].max():.1f}); {int(table['reached'].sum())} of {len(rollouts)} rollouts reached "
-             f"the goal, in {(table['reached'] > 0).sum()} of {len(table)} plans; {int(table['complete'].sum())} were "
-             f"complete, in {(table['complete'] > 0).sum()} plans. Planned steps {table['planned_steps'].min()}-"
-             f"{table['planned_steps'].max()}, paths {table['path_length_mm'].min():.0f}-"
-             f"{table['path_length_mm'].max():.0f} mm. Per plan in `scores.csv`.", "",
-             "## Ranking", ""]
-    lines += ranking_markdown(ranking, scorers)
-    m = clustered[clustered["score"].str.endswith(":mean_mm") | ~clustered["score"].str.contains(":")]
-    width = ranking[ranking["statistic"] == "spearman"].eval("high - low")
-    lines += ["", "Estimate [95 % bootstrap interval over plans]. All rows in `ranking.csv` (the duration-weighted "
-              "mean too).", "",
-              f"Resampling whole goals instead of plans ({int(m['clusters'].iloc[0])} goals; plans towards one goal "
-              "share its region and the hand's behaviour there), "
-              "Spearman of the mean score (`clustered.csv`):", "",
-              "| score | " + " | ".join(OUTCOMES) + " |", "|---|" + "---|" * len(OUTCOMES)]
-    for s in dict.fromkeys(m["score"]):
-        d = m[m["score"] == s].set_index("outcome")
-        lines.append(f"| {s} | " + " | ".join(fmt(*d.loc[o, ["spearman", "spearman_low", "spearman_high"]])
-                                            for o in OUTCOMES) + " |")
-    spear = ranking[ranking["statistic"] == "spearman"]
-    excl = spear[(spear["low"] > 0) | (spear["high"] < 0)]
-    best = spear.loc[spear.groupby("outcome")["estimate"].idxmax()].set_index("outcome")
-    lines += ["", "## Reading", "",
-              f"- {len(excl)} of {len(spear)} Spearman intervals over plans exclude 0 (by chance alone about "
-              f"{0.05 * len(spear):.0f} would, were the scorers independent; they are not: the sums of all critics "
-              "track the plan's length). Largest per outcome: "
-              + "; ".join(f"{o}: {best.loc[o, 'score']} {fmt(*best.loc[o, ['estimate', 'low', 'high']])}"
-                          for o in OUTCOMES if o in best.index) + ".",
-              "- The critics are trained to predict *our* model's error, yet the RMSE to our model's prediction "
-              "is the outcome they rank least: their queries start from the authors' predicted states, and where "
-              "that trajectory leaves our few thousand training transitions the GP critics revert to their "
-              "pessimistic prior (ENSEMBLE and MC-DROPOUT have no such prior and rank the other way); this reading "
-              "is a hypothesis the table does not test.",
-              "- Compare each critic's `sum_mm` with `planned steps`: a sum grows with the number of segments, so "
-              "where the two rank alike the critic adds nothing a step count does not; the `| steps` rows are "
-              "what is left."]
-    lines += ["", "## What 22 plans can and cannot decide", "",
-              f"- **Interval widths.** The Spearman intervals over plans are {width.median():.2f} wide in the "
-              f"median ({width.min():.2f}-{width.max():.2f}); resampling goals widens them further.",
-              f"- **Detectable correlation.** With {power['plans']} independent plans a Spearman needs "
-              f"|rho| >= {power['critical_abs_rho']:.2f} to differ from 0 at the 5 % level, and a true rho of "
-              f"{power['rho_at_power']:.2f} is found with 80 % power; with {table['goal'].nunique()} goals as the "
-              "independent units, more. Only strong rank agreement can show. What a critic adds beyond the step "
-              "count in our simulated ranking study (`results/plan_ranking/default`, 60 plans: |Spearman| <= 0.16 "
-              "for every `| steps` row) is far below that, and two critics whose correlations differ by less than "
-              "about 0.5 cannot be told apart here.",
-              f"- **Binary outcomes.** Only {(table['reached'] > 0).sum()} plans ever reach the goal and "
-              f"{(table['complete'] > 0).sum()} ever complete, so the miss and failure rates are mostly 1: the "
-              "Spearman with them rests on those few plans, and the rollout-level AUC counts a plan's ten rollouts "
-              "as ten though they share its score (the bootstrap over plans accounts for that, not the estimate).",
-              "- **Confounds.** A rollout's reach also depends on where the regrasp put the object (six robust and "
-              "one naive plan start 6-7 mm off the plan's start), which no score sees; failures on the real hand "
-              "(drops) are not what the critics predict (the model's position error); longer plans fail and miss "
-              "more simply by running longer, which is what the step count and length rows measure and the "
-              "`| steps` rows remove.",
-              "- **What it can show.** Whether any score, critic or not, orders these plans' real errors strongly; "
-              "whether a critic's mean score carries anything beyond plan length (compare the `| steps` rows and "
-              "the length rows).",
-              "- **What it cannot.** Whether a critic would pick better plans in a search (these plans were made by "
-              "the authors' planner with their model, not scored by ours during the search); any claim for a "
-              "critic trained on the paper's 328 k-point data set (ours: a few thousand transitions from 16 "
-              "episodes of test paths and keyboard sessions, not random actions).", "",
-              "## Sources", "", "| repository | path | commit | bytes | sha256 |", "|---|---|---|---|---|"]
-    lines += [f"| {s['repository']} | `{s['path']}` | `{s['commit'][:12]}` | {s['bytes']:,} | `{s['sha256']}` |"
-              for s in sources]
-    lines += ["", f"The recordings' import: `{args.cache_dir}/recorded/{args.recorded}` (data key "
-              f"`{setup.keys['data']}`, model key `{setup.keys['model']}`; docs/real_t42.md lists its source files "
-              "and their sha256). Nothing from the authors' files is stored here; every number is computed.", ""]
-    return "\n".join(lines)
 
 
 if __name__ == "__main__":

@@ -174,5 +174,7 @@ def test_the_plan_statuses_are_spelled_in_one_module():
 
 @pytest.mark.parametrize("name", [STANDARD, *CRITICS.names()])
 def test_a_variant_name_is_spelled_in_at_most_two_modules(name):
-    spelled = [m for m, path in modules().items() if f'"{name}"' in path.read_text()]
+    # The paper's own per-plan results carry the paper's labels of its arms (the authors' data, not our variants).
+    paper_data = {"bench_critic.reports.paper_anchor_report"}
+    spelled = [m for m, path in modules().items() if f'"{name}"' in path.read_text() and m not in paper_data]
     assert 1 <= len(spelled) <= 2, spelled

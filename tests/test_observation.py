@@ -1,21 +1,24 @@
+import importlib.util
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from bench_critic.data.episodes import EpisodeTask, run_episode
-from bench_critic.data.store import data_key
+from bench_critic.data.episodes import COLUMNS, FAILURE_KINDS, EpisodeTask, run_episode
+from bench_critic.data.store import Dataset, data_key
 from bench_critic.evaluation.rollouts import roll_out
 from bench_critic.hand.observation import ObservationConfig, observe
 from bench_critic.hand.spec import HANDS
 from bench_critic.planning.problem import Problem
+from bench_critic.real.instrument import learnability_summary, model_errors
 from bench_critic.scenario import PROFILES, ScenarioError, load_scenario
 from bench_critic.seeding import stream
 from bench_critic.workspace import Workspace
 
 from conftest import SCENARIOS, suite_quick
 
+ROOT = Path(__file__).resolve().parents[1]
 CAMERA = ObservationConfig(quantisation_mm=0.43, noise_mm=0.36, repeat_probability=0.42,
                            load_dropout_probability=0.059, load_dropout_below_n=1.61)
 
@@ -142,3 +145,105 @@ def test_observe_refuses_a_malformed_trajectory():
         observe(np.zeros((5, 3)), CAMERA, np.random.default_rng(0))
     with pytest.raises(ValueError, match="finite"):
         observe(np.full((5, 4), np.nan), CAMERA, np.random.default_rng(0))
+
+
+def _script():
+    spec = importlib.util.spec_from_file_location("observation_model", ROOT / "scripts" / "observation_model.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def smooth_dataset(n_eps: int = 3, n: int = 130, step_mm: float = 0.13, config=None) -> Dataset:
+    """Episodes of a smooth slow motion (``trajectory``'s, shifted per episode), loads as in ``trajectory``,
+    read through ``observe(config)``; each episode ends in a drop."""
+    frames = []
+    for e in range(n_eps):
+        s = trajectory(n + 1)
+        s[:, 0] = step_mm * np.arange(n + 1) + e
+        s = observe(s, config, np.random.default_rng(e))
+        u = np.column_stack([np.ones(n), np.zeros(n)])
+        fail = ["none"] * (n - 1) + ["drop"]
+        frames.append(pd.DataFrame({
+            "episode": e, "step": np.arange(n), "x_mm": s[:-1, 0], "y_mm": s[:-1, 1], "load_left_n": s[:-1, 2],
+            "load_right_n": s[:-1, 3], "u_left": u[:, 0], "u_right": u[:, 1], "next_x_mm": s[1:, 0],
+            "next_y_mm": s[1:, 1], "next_load_left_n": s[1:, 2], "next_load_right_n": s[1:, 3],
+            "failure": pd.Categorical(fail, categories=FAILURE_KINDS), "fail_label": 0}))
+    return Dataset(pd.concat(frames, ignore_index=True)[list(COLUMNS)])
+
+
+class StillModel:
+    def predict(self, states, actions):
+        return np.array(states, float)
+
+    def rollout(self, starts, actions):
+        return np.repeat(np.asarray(starts, float)[:, None], actions.shape[1] + 1, axis=1)
+
+
+def test_the_study_rebuilds_byte_identically_from_its_tables_alone(tmp_path):
+    import filecmp
+    import json
+    import shutil
+
+    from bench_critic.cli import main
+
+    mod = _script()
+    # Raw recorder rows (13 columns: x, y, ..., loads in 11 and 12) of a camera with the sized settings.
+    raw = []
+    for e in range(3):
+        rows = np.zeros((400, 13))
+        rows[:, [0, 1, 11, 12]] = observe(trajectory(400) * [1, 1, 10, 10], CAMERA, np.random.default_rng(10 + e))
+        raw.append(rows)
+    measured = mod.measure(raw)
+    assert measured["rows"] == 1200 and measured["episodes"] == 3
+    assert 0.42 < measured["pixel_mm"] < 0.44 and 0.35 < measured["repeat_share"] < 0.6
+    plain = smooth_dataset()
+    values, calibration = mod.size(measured, plain.table)
+    assert values["quantisation_mm"] == round(measured["pixel_mm"], 2) and len(calibration["rounds"]) == 3
+    assert values["repeat_probability"] == pytest.approx(CAMERA.repeat_probability, abs=0.06)  # the sizing finds it
+    observed = smooth_dataset(config=ObservationConfig(**values))
+    real = smooth_dataset(n_eps=2, n=140, step_mm=0.3, config=CAMERA)
+    data = {mod.SYSTEMS[0]: (real, 0.4), mod.SYSTEMS[1]: (plain, 0.05), mod.SYSTEMS[2]: (observed, 0.05)}
+    rng = np.random.default_rng(3)
+    learn = {s: {**learnability_summary([model_errors(StillModel(), ds, 100, 20, rng)], rng=rng),
+                 "protocol": f"protocol {k}"} for k, (s, (ds, _)) in enumerate(data.items())}
+    params = {"measured": measured, "calibration": calibration, "values": values,
+              "sets": [f"hand.observation.{k}={v}" for k, v in values.items()],
+              "observed_check": mod.observed_check(observed.table)}
+    keys = {s: f"key{k}" for k, s in enumerate(data)}
+    sources = [{"repository": "avishais/t42_autonomous_system", "path": "rollout_t42/x.pkl", "commit": "c" * 40,
+                "sha256": "ef" * 32, "bytes": 7}]
+    out, tables, rebuilt = tmp_path / "study", tmp_path / "tables", tmp_path / "rebuilt"
+    readme = mod.write_study(out, "OMP_NUM_THREADS=1 python scripts/observation_model.py --out study", None,
+                             params=params, inst=mod.instrument_frame(data, learn, {}, 200),
+                             views=mod.pipeline_views(real.table, plain.table, values, 0.05),
+                             systems=mod.study_systems(data, keys, learn, {}), sources=sources)
+    written = sorted(f.name for f in out.iterdir())
+    assert written == ["README.md", "imported_view.csv", "instrument.csv", "manifest.json", "parameters.json"]
+    tables.mkdir()
+    for f in written[1:]:
+        shutil.copy(out / f, tables / f)
+    assert main(["report", str(tables), "--out", str(rebuilt)]) == 0
+    match, mismatch, errors = filecmp.cmpfiles(out, rebuilt, written, shallow=False)
+    assert match == written and not mismatch and not errors
+    assert (rebuilt / "README.md").read_text() == readme
+
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["kind"] == "observation_model" and manifest["status"] == "complete"
+    assert manifest["settings"]["pixel_bin_mm"] == [0.35, 0.5] and manifest["wall_s"] is None
+    assert "`OMP_NUM_THREADS=1 python scripts/observation_model.py --out study`" in readme
+    assert "wall time not recorded" in readme
+    assert f"data keys {mod.SYSTEMS[1]}: `key1`, {mod.SYSTEMS[2]}: `key2`" in readme and "key `key0`" in readme
+    assert f"| `quantisation_mm` | {values['quantisation_mm']} | " in readme
+    assert f"| `noise_mm` | {values['noise_mm']} | " in readme
+    assert f"Measured on {measured['rows']:,} raw 10 Hz rows of 3 recorded episodes" in readme
+    assert "Sets: " + " ".join(f"`{s}`" for s in params["sets"]) + "." in readme
+    inst = pd.read_csv(out / "instrument.csv")
+    ratio = inst.set_index(["system", "figure"])["value"]
+    assert ratio[(mod.SYSTEMS[2], "learnability ratio model / no change")] == pytest.approx(1.0)
+    assert (f"rises from {ratio[(mod.SYSTEMS[1], 'learnability ratio model / no change')]:.2f} to "
+            f"{ratio[(mod.SYSTEMS[2], 'learnability ratio model / no change')]:.2f}") in readme
+    views = pd.read_csv(out / "imported_view.csv")
+    assert list(views["transitions"])[0] == len(real.table)
+    assert f"| {views['system'][1]} | {views['transitions'][1]:,} | {views['step_mm_median'][1]:.3f} [" in readme
+    assert f"| avishais/t42_autonomous_system | `rollout_t42/x.pkl` | `cccccccccccc` | `{'ef' * 32}` |" in readme

@@ -1,9 +1,12 @@
+import filecmp
 import math
 
 import numpy as np
+import pandas as pd
 import pytest
 from scipy import stats
 
+from bench_critic.cli import main
 from bench_critic.reports.paper_anchor import (
     VERDICTS,
     arm_summary,
@@ -17,6 +20,8 @@ from bench_critic.reports.paper_anchor import (
     unpaired_difference,
     verdict,
 )
+from bench_critic.reports.paper_anchor_report import TABLE_I, rebuild
+from bench_critic.reports.studies import write_study_manifest
 
 GOOD = ("naive_goal_goal0_run4_plan: 0.0, 0.0\n"
         "naive_goal_goal0_run3_plan: 100.0, 100.0\n"
@@ -169,3 +174,59 @@ def test_power_grows_with_plans_and_plans_needed_reaches_it():
     assert 8 < n <= 40
     assert permutation_power(a, b, n, n, sims=400, seed=1) >= 0.8
     assert plans_needed([1, 2, 3], [3, 2, 1]) is None  # no difference to detect
+
+
+def _anchor_study(folder):
+    """A tiny anchor.csv and manifest.json: Fig. 4 with three arms (STANDARD's mean off the paper's), Table I's
+    five goals per arm at the paper's rates, and one more STANDARD run of goal 8 that is not in Table I."""
+    rows = []
+
+    def add(set_name, arm, goal, run, not_failed, reached, table_i=None):
+        prefix = {"STANDARD": "naive", "CRITIC": "naive_withCriticCost_noHistory",
+                  "H-CRITIC": "naive_withCriticCost_withCriticSeq"}[arm]
+        rows.append({"set": set_name, "arm": arm, "paper_name": f"{prefix}_goal{goal}_run{run}_plan", "goal": goal,
+                     "run": run, "file": f"rollout_node/set/{set_name}/{prefix}.txt", "line": len(rows) + 1,
+                     "not_failed_pct": not_failed, "reached_pct": reached, "table_i_goal": table_i})
+
+    for arm, reached in (("STANDARD", [0, 10, 0, 20]), ("CRITIC", [50, 60, 40]), ("H-CRITIC", [90, 100, 80, 100])):
+        for run, r in enumerate(reached):
+            add("set14c_7", arm, 0, run, max(r, 30), r)
+    goals = (0, 7, 8, 14, 2)
+    for arm, rates in TABLE_I.items():
+        for k, (goal, r) in enumerate(zip(goals, rates, strict=True), start=1):
+            add("set19c_7", arm, goal, 0, 100, r, k)
+    add("set19c_7", "STANDARD", 8, 1, 100, 70)
+    add("set19c_7", "H-CRITIC", 3, 0, 40, 50)  # more % reached than % not failed: listed, kept
+    df = pd.DataFrame(rows)
+    df["table_i_goal"] = pd.array(df["table_i_goal"], dtype="Int64")
+    df.to_csv(folder / "anchor.csv", index=False)
+    source = {"repository": "owner/repo", "path": "rollout_node/set/set14c_7/naive_goal.txt", "commit": "c" * 40,
+              "sha256": "e" * 64, "bytes": 10}
+    write_study_manifest(folder, "paper_anchor", "python scripts/paper_anchor.py --out x", [source],
+                         repository="https://example.org/owner/repo", repository_commit="c" * 40, seed=3,
+                         union_check={"file": "set14c_7/merged.txt", "holds_exactly": False, "plans": 7,
+                                      "lines": 6})
+
+
+def test_report_rebuilds_the_paper_anchor_study_byte_identically_from_its_tables(tmp_path):
+    study = tmp_path / "paper"
+    study.mkdir()
+    _anchor_study(study)
+    text = rebuild(study)
+    assert (study / "README.md").read_text() == text
+    out = tmp_path / "rebuilt"
+    assert main(["report", str(study), "--out", str(out)]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["README.md", "anchor.csv", "manifest.json"]
+    for name in ("README.md", "anchor.csv", "manifest.json"):
+        assert filecmp.cmp(study / name, out / name, shallow=False), name
+    # the values come from the tables: the arms' means and counts, the checks against the paper, the manifest
+    assert "Fig. 4, STANDARD: mean % reached over its 4 plans 7.50, paper 17.5: DOES NOT MATCH." in text
+    assert "Fig. 4, CRITIC: mean % reached over its 3 plans 50.00, paper 42: DOES NOT MATCH." in text
+    assert "- Table I, H-CRITIC: (20, 80, 100, 90, 100) against the paper's (20, 80, 100, 90, 100): matches" in text
+    assert "| STANDARD | 4 | 7.50 [" in text and "| H-CRITIC | 4 | 92.50 [" in text
+    assert "| H-CRITIC vs STANDARD | 4 vs 4 | 85.00 [" in text
+    assert "seeded with 3" in text and "https://example.org/owner/repo at commit `" + "c" * 40 in text
+    assert "`set14c_7/merged.txt` DOES NOT hold exactly the 7 CRITIC and H-CRITIC plans" in text
+    assert "its other run reached 70 %." in text
+    assert "1 plan(s) here (`naive_withCriticCost_withCriticSeq_goal3_run0_plan` 40 / 50)" in text
+    assert "Command: `python scripts/paper_anchor.py --out x`" in text

@@ -1,11 +1,14 @@
+import filecmp
 import pickle
 
 import numpy as np
 import pandas as pd
 import pytest
 
+from bench_critic.cli import main
 from bench_critic.real.instrument import Executions, execution_spread
 from bench_critic.real.plan_scoring import (
+    OUTCOMES,
     as_plan,
     clustered_intervals,
     critic_scores,
@@ -20,6 +23,8 @@ from bench_critic.real.plan_scoring import (
     to_steps,
 )
 from bench_critic.real.t42 import ACTION_SCALE, LOAD_SCALE
+from bench_critic.reports.real_plan_scoring import rebuild
+from bench_critic.reports.studies import write_study_manifest
 
 
 class StepsCritic:
@@ -252,3 +257,57 @@ def test_detectable_spearman_shrinks_with_more_plans():
     assert 0.40 < d22["critical_abs_rho"] < 0.45  # the textbook two-sided 5 % value for n = 22 is about 0.43
     assert 0.5 < d22["rho_at_power"] < 0.65
     assert detectable_spearman(100)["rho_at_power"] < d22["rho_at_power"]
+
+
+def _study(folder):
+    """A study directory as scripts/real_plan_scoring.py writes it, from 12 synthetic plans scored by one critic."""
+    plans = _synthetic_plans().assign(variant=["naive", "robust"] * 6, frozen=[1] + [0] * 11)
+    plans["path_length_mm"] = 40 + plans["TOY:sum_mm"]
+    plans["rmse_ours_mm"] = 20 - plans["TOY:sum_mm"]
+    ranking = ranking_rows(plans, _rollouts(plans), ["TOY"], resamples=50, seed=1)
+    clustered = pd.DataFrame([{"score": c, "outcome": o, **clustered_intervals(plans, c, o, resamples=50, seed=1)}
+                              for c in ("TOY:mean_mm", "planned_steps", "path_length_mm") for o in OUTCOMES])
+    for name, df in (("scores", plans), ("ranking", ranking), ("clustered", clustered)):
+        (folder / f"{name}.csv").write_text(df.to_csv(index=False, float_format="%.6g"))
+    source = {"repository": "owner/repo", "path": "plans/p0_plan.pkl", "commit": "a" * 40, "bytes": 12345,
+              "sha256": "b" * 64}
+    setup = {"recorded_episodes": 3, "recorded_steps": 1234, "model_episodes": 1, "model_transitions": 400,
+             "critic_episodes": 2, "critic_transitions": 800, "critic_samples": 200, "n_range": [1, 5],
+             "n_history": 8}
+    write_study_manifest(folder, "real_plan_scoring", "python scripts/real_plan_scoring.py --out x", [source],
+                         scenario="scenarios/toy.yaml", profile="quick", recorded="toy-rec", cache_dir="/nowhere",
+                         samples=None, resamples=50, seed=1, critics=["TOY"], setup=setup,
+                         keys={"data": "d" * 16, "model": "m" * 16}, skipped=["q_plan.txt (no _plan.pkl)"],
+                         cross_check={"plans": 12, "same": 11, "differ": ["p3 (ours 10 / 0 %, theirs (20, 0))"]},
+                         power=detectable_spearman(len(plans)))
+    return plans
+
+
+def test_report_rebuilds_the_study_byte_identically_from_its_tables(tmp_path):
+    study = tmp_path / "study"
+    study.mkdir()
+    _study(study)
+    text = rebuild(study)
+    assert (study / "README.md").read_text() == text
+    out = tmp_path / "rebuilt"
+    assert main(["report", str(study), "--out", str(out)]) == 0
+    names = ["README.md", "clustered.csv", "manifest.json", "ranking.csv", "scores.csv"]
+    assert sorted(p.name for p in out.iterdir()) == names
+    for name in names:
+        assert filecmp.cmp(study / name, out / name, shallow=False), name
+    # the values come from the tables and the manifest
+    assert "| TOY:mean_mm | 12 | +1.00 [+1.00, +1.00] | -1.00 [-1.00, -1.00] |" in text  # the perfect ranking
+    assert "Plans: 12 (6 naive, 6 robust) towards 6 goals; 120 kept rollouts (1 frozen ones left out)" in text
+    assert "Skipped: q_plan.txt (no _plan.pkl)." in text
+    assert "for 11 of 12 plans; differ: p3 (ours 10 / 0 %, theirs (20, 0))." in text
+    assert "(3 episodes, 1,234 steps at 2.5 Hz)" in text
+    assert "critics on Algorithm 1's 200 samples (n in [1, 5], n_h = 8)" in text and "0.25 samples per" in text
+    assert "Planned steps 10-21, paths 40-51 mm" in text
+    assert "Resampling whole goals instead of plans (6 goals;" in text
+    assert "| planned_steps | " in text and "| TOY:sum_mm | steps | 12 |" in text
+    d = detectable_spearman(12)
+    assert f"With 12 independent plans a Spearman needs |rho| >= {d['critical_abs_rho']:.2f}" in text
+    assert "## What 12 plans can and cannot decide" in text
+    assert f"| owner/repo | `plans/p0_plan.pkl` | `{'a' * 12}` | 12,345 | `{'b' * 64}` |" in text
+    assert "`/nowhere/recorded/toy-rec` (data key `dddddddddddddddd`" in text
+    assert "python scripts/real_plan_scoring.py --out x" in text

@@ -17,6 +17,7 @@ from bench_critic.real.instrument import (
     episode_folds,
     execution_spread,
     frozen_share,
+    instrument_rows,
     learnability_summary,
     load_ranges,
     matched_area,
@@ -291,3 +292,86 @@ def test_the_script_reads_the_isrr_folder_from_a_git_commit(tmp_path):
     assert all(len(s["sha256"]) == 64 and s["commit"] == commit for s in sources)
     assert any("robust_goal9.0_7.0_n3_plan/" in s for s in skipped)
     assert any("robust_goal5.0_5.0_n4_plan.txt" in s for s in skipped)
+
+
+def test_the_study_rebuilds_byte_identically_from_its_tables_alone(tmp_path):
+    import filecmp
+    import json
+    import shutil
+    import time
+
+    from bench_critic.cli import main
+    from bench_critic.reports.sim_to_real import wall_time
+
+    mod = _script()
+    data = {"real T42 cyl35": (dataset(step_mm=0.5), 0.4), "padded (sim, quick)": (dataset(step_mm=0.1), 0.05)}
+    rng = np.random.default_rng(5)
+    learn, matched, rows = {}, {}, []
+    for name, (ds, step_s) in data.items():
+        learn[name] = {**learnability_summary([model_errors(StillModel(), ds, 100, 30, rng)], rng=rng),
+                       "protocol": f"protocol of {name}"}
+        if not name.startswith("real"):
+            matched[name] = {**learnability_summary([model_errors(ExactModel(0.1), ds, 100, 30, rng)], rng=rng),
+                             "protocol": "fewer transitions"}
+        rows += instrument_rows(name, step_s, ds, learn[name], matched.get(name))
+    p = plan()
+    t = np.linspace(0, 1, len(p))[:, None]
+    execs = [Executions("real T42 (ISRR)", "naive_goal1.0_2.0_n7", "naive", p, (p + t, p - t, (p + 2 * t)[:60])),
+             Executions("real T42 (ISRR)", "robust_goal1.0_2.0_n8", "robust", p, (p + [1.0, 0.0], p - [1.0, 0.0])),
+             Executions("ours (padded, horseshoe)", "H-CRITIC/g0/s0", "H-CRITIC", p, (p, p + 0.5 * t, p - 0.5 * t))]
+    check = {"files": ["hand_control/plans/results/naive.txt", "hand_control/plans/results/robust.txt"],
+             "plans": 2, "agree": 1,
+             "differ": [{"plan": "robust_goal1.0_2.0_n8", "ours_pct": 50.0, "theirs_pct": 60.0}]}
+    sources = [{"repository": "avishais/t42_autonomous_system", "path": "hand_control/x_plan.pkl", "commit": "c" * 40,
+                "sha256": "ab" * 32, "bytes": 3}]
+    out, tables, rebuilt = tmp_path / "study", tmp_path / "tables", tmp_path / "rebuilt"
+    readme = mod.write_study(out, "OMP_NUM_THREADS=1 python scripts/sim_to_real.py --out study", time.time() - 3,
+                             data=data, keys={"real T42 cyl35": "realkey", "padded (sim, quick)": "simkey"},
+                             learn=learn, learn_matched=matched, inst=pd.DataFrame(rows), execs=execs, check=check,
+                             sources=sources, skipped=["hand_control/plans/ISRR_submission/other_plan/ (a folder)"],
+                             horseshoe={"path": "results/horseshoe/default", "profile": "default", "commit": "d" * 40})
+    written = sorted(f.name for f in out.iterdir())
+    assert written == ["README.md", "authors_check.json", "curves.csv", "instrument.csv", "manifest.json",
+                       "sim_to_real.png", "spread.csv", "spread_curves.csv", "step_lengths.csv", "visited_cells.csv"]
+    # Only the tables and the manifest travel: the report is rebuilt from them, in a directory without either output.
+    tables.mkdir()
+    for f in written:
+        if f not in ("README.md", "sim_to_real.png"):
+            shutil.copy(out / f, tables / f)
+    assert main(["report", str(tables), "--out", str(rebuilt)]) == 0
+    match, mismatch, errors = filecmp.cmpfiles(out, rebuilt, written, shallow=False)
+    assert match == written and not mismatch and not errors
+    assert (rebuilt / "README.md").read_text() == readme
+    png = (rebuilt / "sim_to_real.png").read_bytes()
+    assert png.startswith(b"\x89PNG") and b"Software" not in png  # no matplotlib version in it: reproducible
+
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["kind"] == "sim_to_real" and manifest["status"] == "complete" and manifest["sources"] == sources
+    assert manifest["wall_s"] >= 3
+    real, sim = data["real T42 cyl35"][0].table, data["padded (sim, quick)"][0].table
+    assert "`OMP_NUM_THREADS=1 python scripts/sim_to_real.py --out study`" in readme
+    assert f"wall time {wall_time(manifest['wall_s'])}" in readme and manifest["git"]["commit"][:12] in readme
+    assert f"| transitions | {len(real):,} | {len(sim):,} |" in readme
+    assert "data keys padded (sim, quick): `simkey`" in readme and "key `realkey`" in readme
+    assert "- padded (sim, quick): protocol of padded (sim, quick); data-matched: fewer transitions" in readme
+    assert "our `results/horseshoe/default` study (padded hand, profile `default`, commit `dddddddddddd`)" in readme
+    assert ("for 1 of 2 plans; differ: robust_goal1.0_2.0_n8 (ours 50 %, theirs 60 %)" in readme
+            and "(results/naive.txt, results/robust.txt)" in readme)
+    assert "`hand_control/plans/ISRR_submission/other_plan/ (a folder)`" in readme
+    assert f"| avishais/t42_autonomous_system | `hand_control/x_plan.pkl` | `cccccccccccc` | `{'ab' * 32}` |" in readme
+    spread = pd.read_csv(out / "spread.csv")
+    assert list(spread["group"]) == ["real T42 (ISRR) naive", "real T42 (ISRR) robust", "ours (padded, horseshoe)"]
+    assert ("| planned path (mm) | " + " | ".join(f"{v:.1f} ({1})" for v in spread["planned_path_mm"])
+            + f" | {spread['planned_path_mm'][:2].mean():.1f} [") in readme  # one plan per group, and both real ones
+    # The open-loop curve the README reads at 4 s: 10 real steps, 80 simulated ones.
+    curves = pd.read_csv(out / "curves.csv")
+    at_4s = {s: curves.loc[(curves["system"] == s) & (curves["horizon"] == h), "model_mm"].item()
+             for s, h in (("real T42 cyl35", 10), ("padded (sim, quick)", 80))}
+    assert (f"At equal time, 4 s of open loop: real T42 cyl35 {at_4s['real T42 cyl35']:.2f} mm; padded (sim, quick) "
+            f"{at_4s['padded (sim, quick)']:.2f} mm (real: 10 steps, simulated: 80 steps)") in readme
+    # Derived values only: the step histogram counts every non-failing step, the cells are on the 2 mm grid.
+    steps = pd.read_csv(out / "step_lengths.csv")
+    assert steps.groupby("system")["steps"].sum().to_dict() == {"padded (sim, quick)": len(sim) - 3,
+                                                               "real T42 cyl35": len(real) - 3}
+    cells = pd.read_csv(out / "visited_cells.csv")
+    assert np.allclose((cells[["x_mm", "y_mm"]] - 1) % 2, 0) and cells["states"].sum() == len(real) + len(sim)

@@ -10,7 +10,9 @@ predicted, also per mm of the planned path.
 Smoothness and extent are ``bench_critic/evaluation/instrument.py``'s functions. Its ``learnability`` takes
 windows from ``models.evaluate.rollout_windows``, which does not say which episode a window came from; the
 windows are drawn here again (same rule: uniform over all windows of regular transitions that fit) with their
-episodes, so that intervals resample whole episodes.
+episodes, so that intervals resample whole episodes. ``learnability`` (at the end) is the protocol that
+``scripts/sim_to_real.py`` and ``scripts/observation_model.py`` share: real data cross-validated over episodes,
+simulated data on the scenario's split, optionally on as few transitions as a real fold.
 """
 
 from __future__ import annotations
@@ -377,4 +379,53 @@ def execution_spread(ex: Executions, slack: int = 2, max_frozen_share: float = 0
         out[f"final_spread{tag}_mm"], out[f"final_error{tag}_mm"] = final, final_err
         for key in (f"rmse_to_plan{tag}_mm", f"final_spread{tag}_mm", f"final_error{tag}_mm"):
             out[key.removesuffix("_mm") + "_per_mm"] = out[key] / length if length > 0 else float("nan")
+    return out
+
+
+# --------------------------------------------------------------------------- the sim-to-real studies' protocol
+# scripts/sim_to_real.py and scripts/observation_model.py measure the real import beside the simulated hands'
+# quick-profile horseshoe data with one learnability protocol.
+
+SIM_SCENARIO, SIM_PROFILE = "scenarios/horseshoe.yaml", "quick"
+REAL_STEP_S = 0.4  # the real actor's 2.5 Hz commands (the import's control step)
+FOLDS, WINDOWS, SEED = 4, 1000, 1
+
+
+def learnability(dataset: Dataset, key: str, sc, cache_dir: str | Path, real: bool,
+                 matched_transitions: int | None = None) -> dict:
+    """``learnability_summary`` of the scenario ``sc``'s transition model on ``dataset`` (data key ``key``), with a
+    ``protocol`` line saying how it was trained and scored.
+
+    Real: ``FOLDS``-fold cross-validation over episodes (16 are too few for one split). Simulated: the
+    instrument's split (H_model trains, H_critic is held out); with ``matched_transitions`` the model trains on a
+    seeded subset of H_model with about that many transitions (the real folds' training size). Models are fitted
+    through the artifact cache in ``cache_dir``."""
+    from bench_critic.data.store import split_episodes
+    from bench_critic.models.fitting import transition_model
+    from bench_critic.seeding import generator
+
+    horizon = max(HORIZONS)
+    if real:
+        parts = []
+        for k, held in enumerate(episode_folds(dataset.episode_ids, FOLDS, generator(SEED, "sim-to-real:folds"))):
+            train = np.setdiff1d(dataset.episode_ids, held)
+            model = transition_model(dataset, key, train, sc.models, SEED, "single", cache_dir, name=f"cv{k}of{FOLDS}")
+            parts.append(model_errors(model, dataset.subset(held), horizon, WINDOWS // FOLDS,
+                                      generator(SEED, "sim-to-real:windows", k)))
+        out = learnability_summary(parts, rng=generator(SEED, "sim-to-real:boot"))
+        out["protocol"] = f"{FOLDS}-fold cross-validation over the {len(dataset.episode_ids)} episodes"
+        return out
+    model_eps, held = split_episodes(dataset.episode_ids, sc.data.split.model_fraction, sc.seed)
+    name = "model"
+    if matched_transitions:
+        sizes = dataset.table.groupby("episode").size()
+        order = generator(SEED, "sim-to-real:matched").permutation(model_eps)
+        n_eps = int(np.searchsorted(np.cumsum(sizes.loc[order].to_numpy()), matched_transitions)) + 1
+        model_eps = np.sort(order[:n_eps])
+        name = f"matched{matched_transitions}"
+    model = transition_model(dataset, key, model_eps, sc.models, sc.seed, "single", cache_dir, name=name)
+    part = model_errors(model, dataset.subset(held), horizon, WINDOWS, generator(SEED, "sim-to-real:windows"))
+    out = learnability_summary([part], rng=generator(SEED, "sim-to-real:boot"))
+    out["protocol"] = (f"trained on {len(model_eps)} H_model episodes ({int(dataset.subset(model_eps).table.shape[0])} "
+                       f"transitions), {len(held)} H_critic episodes held out")
     return out

@@ -1,5 +1,6 @@
-"""The paper's own per-plan results, re-analysed: a strict parser of the authors' result files and unpaired
-two-arm statistics over plans (bootstrap interval of a difference, permutation p, TOST, power, a verdict).
+"""The paper's own per-plan results, re-analysed: a strict parser of the authors' result files, unpaired two-arm
+statistics over plans (bootstrap interval of a difference, permutation p, TOST, power, a verdict); the study's
+report is :mod:`bench_critic.reports.paper_anchor_report`.
 
 A result file holds one line per plan, ``<name>: <% not failed>, <% reached>``, each percentage over that
 plan's rollouts. The rollouts of one plan share its path, so they are clustered: the plan is the unit here,

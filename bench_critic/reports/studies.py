@@ -40,7 +40,7 @@ STUDIES.register("observation_model", _builtin("observation_model", "scripts/obs
                  summary="the simulated hand with its observation model beside the real T42 (issue 24)")
 STUDIES.register("real_plan_scoring", _builtin("real_plan_scoring", "scripts/real_plan_scoring.py"),
                  summary="critics scored on the authors' real plan rollouts (issue 24)")
-STUDIES.register("paper_anchor", _builtin("paper_anchor", "scripts/paper_anchor.py"),
+STUDIES.register("paper_anchor", _builtin("paper_anchor_report", "scripts/paper_anchor.py"),
                  summary="the paper's own per-plan results re-analysed (issue 23)")
 
 
