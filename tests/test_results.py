@@ -9,6 +9,7 @@ import shutil
 import pytest
 
 from bench_critic.cli import main
+from bench_critic.reports.studies import STUDIES
 from bench_critic.tracking.recording import COMMIT_LIMIT_BYTES
 from bench_critic.tracking.rundir import read_manifest
 
@@ -18,6 +19,10 @@ from conftest import ROOT
 RESULTS = sorted(p for pattern in ("*/default", "*/real-t42") for p in (ROOT / "results").glob(pattern)
                  if (p / "manifest.json").is_file())
 PLANNING = [p for p in RESULTS if read_manifest(p)["kind"] in ("planning", "plan_ranking")]
+# The studies a script makes from files no scenario names (the authors' recordings and per-plan results): their
+# tables and manifest are committed, and ``bench-critic report`` rebuilds them like a run directory.
+STUDY_RESULTS = sorted(p.parent for pattern in ("*/manifest.json", "*/*/manifest.json")
+                       for p in (ROOT / "results").glob(pattern) if read_manifest(p.parent)["kind"] in STUDIES)
 # Reports whose rebuild takes long (bootstrap intervals over many plans) are rebuilt by tests/test_kinds.py's
 # shrunk runs instead; the others are rebuilt here from the committed files.
 SLOW = {"plan_ranking", "plan_ranking_repaired"}
@@ -35,6 +40,29 @@ def test_a_committed_report_rebuilds_byte_identically(result, tmp_path):
     rebuilt = sorted(p.name for p in out.iterdir() if p.suffix in (".md", ".csv", ".tex", ".png", ".pdf"))
     assert "report.md" in rebuilt or "summary.md" in rebuilt
     match, mismatch, errors = filecmp.cmpfiles(result, out, rebuilt, shallow=False)
+    assert mismatch == [] and errors == []
+
+
+def test_every_script_made_study_has_a_committed_result():
+    assert sorted({read_manifest(p)["kind"] for p in STUDY_RESULTS}) == sorted(STUDIES.names())
+
+
+@pytest.mark.parametrize("result", STUDY_RESULTS, ids=lambda p: str(p.relative_to(ROOT / "results")))
+def test_a_script_made_study_rebuilds_byte_identically(result, tmp_path):
+    """From its tables and manifest alone: the README and figures are removed from a copy, which is then rebuilt."""
+    manifest = read_manifest(result)
+    assert manifest["status"] == "complete" and manifest["git"]["commit"] and manifest["git"]["dirty"] is False
+    for source in manifest["sources"]:  # each file read in place is named with its repository, commit and sha256
+        assert {"repository", "path", "commit", "sha256"} <= set(source)
+    copy = tmp_path / result.name
+    shutil.copytree(result, copy)
+    outputs = sorted(p.name for p in copy.iterdir() if p.suffix in (".md", ".png", ".pdf"))
+    assert "README.md" in outputs
+    for name in outputs:
+        (copy / name).unlink()
+    assert main(["report", str(copy)]) == 0
+    files = sorted(p.name for p in result.iterdir() if p.suffix in (".md", ".csv", ".png", ".json"))
+    match, mismatch, errors = filecmp.cmpfiles(result, copy, files, shallow=False)
     assert mismatch == [] and errors == []
 
 
