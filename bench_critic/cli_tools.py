@@ -56,12 +56,13 @@ def _why_no_recording(run_dir: Path) -> str:
 def _registries() -> list[tuple[str, object]]:
     """Every extension point's registry, titled as ``bench-critic list`` shows them."""
     from bench_critic.critics.registry import CRITICS
+    from bench_critic.evaluation.modes import EXECUTIONS
     from bench_critic.executors import EXECUTORS
     from bench_critic.experiments import KINDS
     from bench_critic.planning.interfaces import COSTS, PLANNERS
 
     return [("hand models", HANDS), ("critics", CRITICS), ("costs", COSTS), ("planners", PLANNERS),
-            ("scenario kinds", KINDS), ("executors", EXECUTORS)]
+            ("execution modes", EXECUTIONS), ("scenario kinds", KINDS), ("executors", EXECUTORS)]
 
 
 def cmd_list(args: argparse.Namespace) -> int:

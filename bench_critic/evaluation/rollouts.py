@@ -28,6 +28,31 @@ from bench_critic.seeding import stream
 
 
 @dataclass(frozen=True)
+class Replan:
+    """One replan of a rollout (evaluation/execution.py): where and from what it planned, and what came of it."""
+
+    index: int  # 1, 2, ... in the rollout (0 is the plan it started with)
+    step: int  # the steps the rollout had executed when it was made
+    start: np.ndarray  # (d,) the (observed) state it planned from
+    status: str  # its plan's status (PLAN_STATUSES)
+    planned_steps: int  # its plan's steps (0 without a plan)
+    executed_steps: int  # of those, the steps the hand executed
+    plan_time_s: float
+    iterations: int
+    cost: float
+    path_length_mm: float
+
+    def row(self) -> dict:
+        """The replan as a row of the ``replans`` table (tracking/schemas.py), without the plan's ids."""
+        loads = self.start[2:4] if len(self.start) >= 4 else (float("nan"), float("nan"))
+        return {"replan": self.index, "step": self.step, "start_x_mm": float(self.start[0]),
+                "start_y_mm": float(self.start[1]), "start_load_left_n": float(loads[0]),
+                "start_load_right_n": float(loads[1]), "status": self.status, "planned_steps": self.planned_steps,
+                "executed_steps": self.executed_steps, "plan_time_s": self.plan_time_s,
+                "iterations": self.iterations, "cost": self.cost, "path_length_mm": self.path_length_mm}
+
+
+@dataclass(frozen=True)
 class Rollout:
     index: int
     outcome: str
@@ -37,6 +62,8 @@ class Rollout:
     final_distance_mm: float
     poses: np.ndarray | None = None  # (T' + 1, len(POSE_NAMES)) the hand's pose per state, where recorded
     geometry: np.ndarray | None = None  # (len(GEOMETRY_NAMES),) the sizes of this rollout's hand, where recorded
+    replans: tuple[Replan, ...] = ()  # a replanning rollout's replans, in order
+    planned: np.ndarray | None = None  # (T + 1, d) what it tracked when it replanned: each plan's executed steps
 
     @property
     def success(self) -> bool:
@@ -57,8 +84,12 @@ def outcome_of(positions: np.ndarray, failure: Failure, problem: Problem) -> str
         return "collision"  # a failure can only happen at the last step, so a collision before comes first
     if failure is not Failure.NONE:
         return failure.value
-    radius = problem.success_radius or problem.goal_radius
-    return "success" if problem.goal_distance(positions[-1]) <= radius else "missed_goal"
+    return "success" if reached(positions[-1], problem) else "missed_goal"
+
+
+def reached(xy: np.ndarray, problem: Problem) -> bool:
+    """Whether the position ``xy`` counts as reaching the goal: within its success radius of the goal centre."""
+    return bool(problem.goal_distance(xy) <= (problem.success_radius or problem.goal_radius))
 
 
 def roll_out(hand_config: HandConfig, seed: int, actions: np.ndarray, planned: np.ndarray, problem: Problem,

@@ -1,11 +1,12 @@
 """Planning experiments (paper Fig. 4, Table I, Fig. 7): plan with every variant, roll each plan out.
 
 Cells (goal, variant, plan seed): plan on the goal's problem with the variant's cost, then roll the
-plan out open-loop ``rollouts`` times on the hand. Every variant plans with the same model, classifier,
-problem and planner seed (``stream(seed, "plan", goal, s)``), and its rollouts see the same variation
-seeds (``stream(seed, "rollout", goal, s, k)``): the comparison is paired. A family of layouts
-(``planning.family``, planning/layouts.py) makes each layout's goals goals of their own (layout by layout), so
-every layout's plans pair by seed the same way; ``problem.json`` records each goal's layout.
+plan out ``rollouts`` times on the hand, as ``planning.execution`` says (evaluation/modes.py: open loop by
+default; ``replan`` plans again on the way with the variant's planner, its replans in the ``replans`` table).
+Every variant plans with the same model, classifier, problem and planner seed (``stream(seed, "plan", goal, s)``),
+and its rollouts see the same variation seeds (``stream(seed, "rollout", goal, s, k)``): the comparison is paired.
+A family of layouts (``planning.family``, planning/layouts.py) makes each layout's goals goals of their own (layout
+by layout), so every layout's plans pair by seed the same way; ``problem.json`` records each goal's layout.
 
 What every planner knows comes from the data: the start state is the mean grasp state of the collected
 episodes, the workspace the positions they visited, the load range for sampling their 1st-99th
@@ -30,7 +31,8 @@ from bench_critic.critics.context import make_critic
 from bench_critic.critics.setup import CriticSetup, critic_context, prepare
 from bench_critic.data.episodes import STATE_NAMES
 from bench_critic.data.store import Dataset, data_key, split_episodes
-from bench_critic.evaluation.rollouts import roll_out
+from bench_critic.evaluation.execution import Trial
+from bench_critic.evaluation.modes import EXECUTIONS
 from bench_critic.executors import Executor
 from bench_critic.hand.spec import GEOMETRY_NAMES, POSE_NAMES
 from bench_critic.models.fitting import failure_classifier
@@ -45,7 +47,7 @@ from bench_critic.scenario import Scenario
 from bench_critic.seeding import generator, stream
 from bench_critic.tracking.atomic import atomic_write_text
 from bench_critic.tracking.rundir import RunDir
-from bench_critic.tracking.schemas import EDGES, HAND_POSES, PATHS, PLANS, ROLLOUTS, SCORES, TREE
+from bench_critic.tracking.schemas import EDGES, HAND_POSES, PATHS, PLANS, REPLANS, ROLLOUTS, SCORES, TREE
 from bench_critic.tracking.tables import read_table, write_table
 
 
@@ -211,8 +213,13 @@ def run_cell(cell: Cell) -> dict[str, list[dict]]:
     spec = next(v for v in cfg.variants if v.name == cell.variant)
     critic = None if spec.critic is None else built_critic(setup, sc, cell.cache_root, spec.critic)
     cost = make_cost(spec.cost, critic, n_h)
-    planner = make_planner(cfg.planner_for(spec.name), problem, setup.critics.model, cost, setup.classifier)
+    planner_cfg = cfg.planner_for(spec.name)
+    planner = make_planner(planner_cfg, problem, setup.critics.model, cost, setup.classifier)
     plan = planner.solve(stream(sc.seed, "plan", cell.goal, cell.seed))
+
+    def replanner(posed: Problem, seed, iterations: int | None) -> Plan:  # the variant's planner, from elsewhere
+        return make_planner(planner_cfg, posed, setup.critics.model, cost, setup.classifier).solve(seed, iterations)
+
     ids = {"plan_id": cell.plan_id, "variant": cell.variant, "goal": cell.goal, "plan_seed": cell.seed}
     yard = np.full(len(plan.actions), np.nan)
     yardstick = None
@@ -238,22 +245,25 @@ def run_cell(cell: Cell) -> dict[str, list[dict]]:
               "u_left": float(plan.actions[t, 0]) if t < len(plan.actions) else nan,
               "u_right": float(plan.actions[t, 1]) if t < len(plan.actions) else nan, "actual_mm": nan}
              for t, (x, y) in enumerate(plan.states[:, :2])] if plan.solved else []
-    rollouts, edges, poses = [], [], []
+    rollouts, edges, poses, replans = [], [], [], []
     detail = cell.seed < cfg.detail_plans
     scoring = {name: built_critic(setup, sc, cell.cache_root, name) for name in cell.score_with}
     if plan.solved:
-        for r in roll_out(sc.hand, sc.seed, plan.actions, plan.states, problem, cfg.rollouts,
-                          (cell.goal, cell.seed), poses=cfg.detail_rollouts if detail else 0):
-            # The model's errors over the segments the rollout ran: once, for the edges table and the paths.
+        trial = Trial(sc.hand, sc.seed, plan, problem, cfg.rollouts, (cell.goal, cell.seed),
+                      cfg.detail_rollouts if detail else 0, replanner)
+        for r in EXECUTIONS.get(cfg.execution.name)(cfg.execution, trial):
+            # The model's errors over the plan's segments the rollout ran: once, for the edges table and the paths
+            # (not measured for a rollout that replanned: its later steps follow other plans).
             executed = (executed_segments(plan, r.states, setup.critics.model, n_h)
-                        if scoring or yardstick is not None else None)
-            if scoring:
+                        if (scoring or yardstick is not None) and not r.replans else None)
+            if scoring and executed is not None:
                 edges += executed_edges(plan, r, executed, scoring, n_h, ids)
+            replans += [{**ids, "rollout": r.index, **replan.row()} for replan in r.replans]
             rollouts.append({**ids, "rollout": r.index, "success": r.success, "outcome": r.outcome,
                              "rmse_mm": r.rmse_mm, "final_distance_mm": r.final_distance_mm,
                              "steps_executed": len(r.positions) - 1})
-            actual = (step_actuals(plan, len(r.states), executed, yardstick.target) if yardstick is not None
-                      else np.full(len(r.states), nan))
+            actual = (step_actuals(plan, len(r.states), executed, yardstick.target) if executed is not None
+                      and yardstick is not None else np.full(len(r.states), nan))
             paths += [{**ids, "kind": "rollout", "rollout": r.index, "step": t, "x_mm": float(x), "y_mm": float(y),
                        "critic": nan, "outcome": r.outcome,
                        **dict(zip(("load_left_n", "load_right_n"), _loads(r.states, t), strict=True)),
@@ -273,8 +283,9 @@ def run_cell(cell: Cell) -> dict[str, list[dict]]:
         values = segment_scores(plan, CriticEdges(None, critic, n_h))
         scores.append({**ids, "critic": name, "sum_mm": float(values.sum()), "mean_mm": float(values.mean()),
                        "weighted_mm": float(np.average(values, weights=plan.segment_durations))})
-    return {"plans": [plan_row], "rollouts": rollouts, "paths": paths, "scores": scores, "edges": edges,
-            "hand_poses": poses, "tree": tree}
+    out = {"plans": [plan_row], "rollouts": rollouts, "paths": paths, "scores": scores, "edges": edges,
+           "hand_poses": poses, "tree": tree}
+    return {**out, "replans": replans} if cfg.execution.replans else out
 
 
 def cells(sc: Scenario, cache_root: str | Path, n_goals: int, score_with: tuple[str, ...] = ()) -> list[Cell]:
@@ -292,8 +303,8 @@ def run(sc: Scenario, run_dir: RunDir, cache_root: str | Path, executor: Executo
 
 def plan_and_record(sc: Scenario, run_dir: RunDir, cache_root: str | Path, executor: Executor, progress=None,
                     score_with: tuple[str, ...] = ()) -> dict:
-    """Plan every cell, roll each plan out, and store the tables (``scores`` too with ``score_with``) and the
-    recording: every stage of a planning run but its report."""
+    """Plan every cell, roll each plan out, and store the tables (``scores`` too with ``score_with``; ``replans``
+    when the execution mode replans) and the recording: every stage of a planning run but its report."""
     with run_dir.stage("prepare"):
         setup = planning_setup(sc, cache_root, executor, progress)
         problems = setup.problems
@@ -302,15 +313,17 @@ def plan_and_record(sc: Scenario, run_dir: RunDir, cache_root: str | Path, execu
     specs = [p.spec(g) for g, p in enumerate(problems)]  # what reports and the recording draw
     atomic_write_text(run_dir.path / "problem.json", json.dumps({"problems": specs}, indent=1))
     todo = cells(sc, cache_root, len(problems), score_with)
+    replanning = sc.planning.execution.replans
     out: dict[str, list[dict]] = {"plans": [], "rollouts": [], "paths": [], "scores": [], "edges": [],
-                                  "hand_poses": [], "tree": []}
+                                  "hand_poses": [], "tree": [], **({"replans": []} if replanning else {})}
     with run_dir.stage("plan_and_roll_out"):
         for res in run_dir.map_cells("plan_and_roll_out", run_cell, todo, [c.plan_id for c in todo], executor,
                                      progress):
             for k in out:
                 out[k] += res.get(k, [])  # cells stored before the recording's detail existed carry none
     tables = {s.name: s.frame(out[s.name])
-              for s in (PLANS, ROLLOUTS, PATHS, HAND_POSES, TREE, *((SCORES, EDGES) if score_with else ()))}
+              for s in (PLANS, ROLLOUTS, PATHS, HAND_POSES, TREE, *((SCORES, EDGES) if score_with else ()),
+                        *((REPLANS,) if replanning else ()))}
     for name, table in tables.items():  # the per-edge and per-node tables are large: parquet only
         write_table(table, run_dir.path / name, csv=name not in (EDGES.name, TREE.name, HAND_POSES.name))
     with run_dir.stage("recording"):

@@ -53,11 +53,15 @@ class ObservationConfig(Strict):
                     or self.load_dropout_probability)
 
 
-def observe(states: np.ndarray, config: ObservationConfig | None, rng: np.random.Generator) -> np.ndarray:
+def observe(states: np.ndarray, config: ObservationConfig | None, rng: np.random.Generator,
+            continues: np.ndarray | None = None) -> np.ndarray:
     """The observed trajectory of the true ``states`` (T + 1, 4): x, y (mm), then the two loads (N).
 
     Returns a new array; with ``config`` None or off, a copy of ``states`` (and ``rng`` is not drawn from).
     Failure labels are not the observation's business: they follow the true trajectory (the hand decides them).
+    ``continues``: the observed state that ``states[0]`` was already read as (a trajectory that goes on after a
+    pause, e.g. a replan): that reading stays row 0, and a repeated frame at row 1 shows it again; the draws are
+    the same either way.
 
     Raises:
         ValueError: ``states`` is not a finite (T + 1, 4) array.
@@ -77,9 +81,13 @@ def observe(states: np.ndarray, config: ObservationConfig | None, rng: np.random
     if config.quantisation_mm > 0:
         xy = config.quantisation_mm * np.round(xy / config.quantisation_mm)
     repeat[0] = False
+    if continues is not None:  # row 0 is the reading already made, not a fresh one
+        xy[0] = np.asarray(continues, dtype=float)[POSITION]
     last_fresh = np.maximum.accumulate(np.where(repeat, 0, np.arange(n)))
     out[:, POSITION] = xy[last_fresh]
     if config.load_dropout_below_n is not None:
         dropout &= s[:, LOADS] < config.load_dropout_below_n
     out[:, LOADS] = np.where(dropout, 0.0, out[:, LOADS])
+    if continues is not None:
+        out[0, LOADS] = np.asarray(continues, dtype=float)[LOADS]
     return out

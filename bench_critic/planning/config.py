@@ -7,6 +7,7 @@ from typing import Annotated
 from pydantic import Field, SerializeAsAny, ValidationError, field_validator, model_serializer, model_validator
 
 from bench_critic.config_base import MAX_COUNT, PositiveFloat, PositiveInt, Strict
+from bench_critic.evaluation.modes import DEFAULT_EXECUTION, EXECUTIONS, ExecutionConfig
 from bench_critic.planning.geometry import Circle, Obstacle, Polygon, horseshoe
 from bench_critic.planning.interfaces import DEFAULT_PLANNER, PLANNERS, PlannerConfig
 from bench_critic.planning.variants import VariantSpec
@@ -170,6 +171,10 @@ class PlanningConfig(Strict):
     # existed (they are left out of it then), as does a scenario without a family.
     detail_plans: Annotated[int, Field(ge=0, le=MAX_COUNT)] = 1
     detail_rollouts: Annotated[int, Field(ge=0, le=MAX_COUNT)] = 1
+    # How each plan is executed on the hand (evaluation/modes.py): ``open_loop`` (the default, left out of the hash
+    # then, as it was before there was a choice) or ``replan`` with its settings.
+    execution: SerializeAsAny[ExecutionConfig] = Field(
+        default_factory=lambda: EXECUTIONS.validate_config({}, default=DEFAULT_EXECUTION))
 
     @model_serializer(mode="wrap")
     def _detail_as_before(self, handler):
@@ -180,12 +185,19 @@ class PlanningConfig(Strict):
                     out.pop(name)
             if out.get("family", 0) is None:
                 out.pop("family")
+            if out.get("execution") == {"name": DEFAULT_EXECUTION}:
+                out.pop("execution")
         return out
 
     @field_validator("planner", mode="before")
     @classmethod
     def _planner(cls, v: object) -> object:
         return PLANNERS.validate_config(v, default=DEFAULT_PLANNER)
+
+    @field_validator("execution", mode="before")
+    @classmethod
+    def _execution(cls, v: object) -> object:
+        return EXECUTIONS.validate_config(v, default=DEFAULT_EXECUTION)
 
     @model_validator(mode="after")
     def _check(self) -> PlanningConfig:

@@ -345,7 +345,7 @@ class _Run:
                         float("nan"), float("nan"), stats)
         states, controls, durations = path.getStates(), path.getControls(), path.getControlDurations()
         rows, segs = [p.start[None]], []
-        cost, length, hist = 0.0, 0.0, np.zeros((n_h, 2))
+        cost, length, hist = 0.0, 0.0, p.history(n_h)  # the actions before the start (a replan's)
         for i, control in enumerate(controls):
             u = np.array([control[0], control[1]])
             xs, _ = self.walk(self.read(states[i]), u, int(round(durations[i])))
@@ -371,7 +371,7 @@ class _Run:
         rstate, sstate, rctrl = si.allocState(), si.allocState(), si.allocControl()
         nodes = _Nodes(self.dim, self.cost.n_history)
         wq, wrep = np.zeros((64, self.dim)), np.zeros(64, int)  # witnesses: positions and representatives
-        nodes.add(q=p.start * scale, x=p.start)
+        nodes.add(q=p.start * scale, x=p.start, hist=p.history(self.cost.n_history))
         wq[0], wrep[0], n_w = p.start * scale, 0, 1
         best, best_node, removed, it = np.inf, -1, 0, 0
         while not ptc():

@@ -300,8 +300,10 @@ class Planner:
         index = NearIndex(np.zeros((iterations + 1, self.dim)))
         p = self.problem
         gap0 = float(self._goal_gap(p.start[:2]))
+        # The root's past actions (a replan's: those executed before it; at the grasp: none, zeros as ever).
+        past = {"history": p.history(self.cost.n_history)} if self.cost.n_history else {}
         root = tree.add(state=p.start, f=float(self.cost.heuristic(gap0)), goal_gap=gap0,
-                        edge_states=p.start[None])
+                        edge_states=p.start[None], **past)
         index.points[root] = p.start * self._metric_weight
         cands: dict[int, Candidates] = {}
         search = _Search([None] * cfg.nodes_per_iteration)

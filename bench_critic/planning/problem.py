@@ -7,7 +7,7 @@ occupancy grid of the object positions the hand visited, a cell valid where it w
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -30,7 +30,9 @@ class Problem:
 
     A position is valid when it lies in the workspace and keeps ``clearance_mm`` from every obstacle; a
     transition is valid when every position along it is and the failure probability stays below
-    ``failure_threshold`` (when a classifier is given to the planner).
+    ``failure_threshold`` (when a classifier is given to the planner). A problem posed from where a hand is
+    (:meth:`from_state`, a replan) carries the actions executed before its start (``start_history``, what a history
+    critic's first edges see) and need not start at a valid position.
     """
 
     start: np.ndarray  # full state (x, y, loads...)
@@ -44,6 +46,8 @@ class Problem:
     load_range: tuple[np.ndarray, np.ndarray] | None = None  # per load dimension (low, high) for sampling
     name: str = "problem"
     extras: dict = field(default_factory=dict)  # plain json facts written into spec(), e.g. a family's layout
+    start_history: np.ndarray | None = None  # (n, 2) actions executed before the start, oldest first; None: none
+    strict_start: bool = True  # the start must be a valid position (False: a replan from wherever the hand is)
 
     def __post_init__(self):
         object.__setattr__(self, "start", np.asarray(self.start, dtype=float))
@@ -62,9 +66,25 @@ class Problem:
             if gap > self.workspace.cell_mm:
                 raise ProblemError(f"{self.name}.obstacles[{k}] lies outside the workspace (the nearest position "
                                    f"the collected data visited is {gap:.1f} mm from it)")
-        if not self.valid_positions(self.start[None, :2])[0]:
+        if self.strict_start and not self.valid_positions(self.start[None, :2])[0]:
             raise ProblemError(f"{self.name}: the start {self.start[:2].tolist()} is not a valid position "
                                "(inside an obstacle's clearance or outside the workspace)")
+
+    def from_state(self, state, history=None) -> Problem:
+        """The same problem posed from ``state`` (a replan from where the hand is) after the actions ``history``
+        (n, 2). Its start need not be a valid position: a hand may have drifted into an obstacle's clearance or
+        out of the workspace estimate, and the planner's edges still have to be valid from their first step."""
+        return replace(self, start=np.asarray(state, dtype=float), strict_start=False,
+                       start_history=None if history is None else np.asarray(history, dtype=float).reshape(-1, 2))
+
+    def history(self, n: int) -> np.ndarray:
+        """The last ``n`` actions before the start, oldest first (n, 2): zeros before the first one executed (and all
+        zeros at the grasp, where none was)."""
+        out = np.zeros((n, 2))
+        if n and self.start_history is not None and len(self.start_history):
+            past = self.start_history[-n:]
+            out[n - len(past):] = past
+        return out
 
     def valid_positions(self, xy) -> np.ndarray:
         xy = np.asarray(xy, dtype=float)

@@ -183,7 +183,17 @@ length was traced hold the first three)."""
 ROLLOUTS = TableSchema("rollouts", _columns(
     *_PLAN_IDS, ("rollout", "int64"), ("success", "bool"), ("outcome", "str", OUTCOMES), ("rmse_mm", "float64"),
     ("final_distance_mm", "float64"), ("steps_executed", "int64")))
-"""One row per open-loop rollout of a solved plan."""
+"""One row per rollout of a solved plan (open loop, or with its replans: ``planning.execution``)."""
+
+REPLANS = TableSchema("replans", _columns(
+    *_PLAN_IDS, ("rollout", "int64"), ("replan", "int64"), ("step", "int64"), ("start_x_mm", "float64"),
+    ("start_y_mm", "float64"), ("start_load_left_n", "float64"), ("start_load_right_n", "float64"),
+    ("status", "str", PLAN_STATUSES), ("planned_steps", "int64"), ("executed_steps", "int64"),
+    ("plan_time_s", "float64"), ("iterations", "int64"), ("cost", "float64"), ("path_length_mm", "float64")))
+"""One row per replan of a rollout (a planning run whose ``planning.execution`` replans; open-loop runs have no such
+table): its index in the rollout (1, 2, ...; 0 is the plan in the plans table), the steps executed before it, the
+(observed) state it planned from, its plan's status, steps and the steps of it executed, its planning time,
+iterations, cost and planned length (NaN without a plan)."""
 
 PATHS = TableSchema("paths", _columns(
     *_PLAN_IDS, ("kind", "str", PATH_KINDS), ("rollout", "int64"), ("step", "int64"), ("x_mm", "float64"),
@@ -195,7 +205,7 @@ the yardstick critic's predicted error of the plan's segment the step belongs to
 tendon loads, planned (the model's) or measured; ``u_*``: the plan's action at that step (plan rows; NaN at the
 last); ``actual_mm``: on rollout rows, the model's actual error over the plan's segment the step belongs to, from
 the rollout's own state at the segment's start (the yardstick critic's target, Algorithm 1's conventions; NaN
-where the rollout did not run the segment in full or no variant uses the yardstick)."""
+where the rollout did not run the segment in full, no variant uses the yardstick, or the rollout replanned)."""
 
 HAND_POSES = TableSchema("hand_poses", _columns(
     *_PLAN_IDS, ("rollout", "int64"), ("step", "int64"),
