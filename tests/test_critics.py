@@ -151,8 +151,15 @@ def test_critic_sweep_quick_end_to_end(tmp_path):
     # each, and the K sweep of the local-GP critics (3 metrics per K)
     ks = len(json.loads((tmp_path / "run" / "manifest.json").read_text())["resolved"]["critic_sweep"]["k_values"])
     local = [e.name for e in CRITICS.entries() if e.module == "bench_critic.critics.local_gp"]
-    assert len(table) == (2 * 2 * 3 + len(CRITICS.names()) - 3) * 6 + len(local) * ks * 3
+    # ... and, in the calibration cell, each critic's two Spearman intervals over held-out episodes (2 values each)
+    assert len(table) == (2 * 2 * 3 + len(CRITICS.names()) - 3) * 6 + len(local) * ks * 3 + len(CRITICS.names()) * 4
     assert not table["value"].isna().any()
+    full = table[(table["fraction"] == 1.0) & (table["seed"] == 0)].pivot_table(index="critic", columns="metric",
+                                                                                 values="value")
+    for metric in ("spearman_future", "spearman_own_target"):  # each interval holds its estimate, inside [-1, 1]
+        low, high = full[f"{metric}_ci_low"], full[f"{metric}_ci_high"]
+        assert ((-1 <= low) & (low <= full[metric]) & (full[metric] <= high) & (high <= 1)).all()
+        assert ((high - low) > 0).all()
     assert "| H-CRITIC | 3 |" in (tmp_path / "run" / "report.md").read_text()
     calibration = read_table(tmp_path / "run" / "calibration")
     assert list(calibration["critic"]) == list(CRITICS.names())  # every registered critic, in registration order

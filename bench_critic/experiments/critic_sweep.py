@@ -39,16 +39,43 @@ class Cell:
     k_sweep: bool = False
 
 
-def score(critic, test) -> list[tuple[str, float]]:
-    """Errors and rank agreement of a critic's predictions on held-out samples."""
+SPEARMAN_RESAMPLES = 1000  # the calibration's bootstrap over held-out episodes
+
+
+def episode_bootstrap_spearman(a: np.ndarray, b: np.ndarray, episodes: np.ndarray, seed: int,
+                               resamples: int = SPEARMAN_RESAMPLES, level: float = 0.95) -> tuple[float, float]:
+    """A percentile interval of Spearman(a, b) that resamples whole episodes with replacement: a held-out
+    episode's samples are windows along one trajectory, so they are not independent, and the episode is the unit."""
+    ids, codes = np.unique(np.asarray(episodes), return_inverse=True)
+    if len(ids) < 2:
+        return float("nan"), float("nan")
+    members = [np.flatnonzero(codes == k) for k in range(len(ids))]
+    rng = np.random.default_rng(seed)
+    values = []
+    for _ in range(resamples):
+        rows = np.concatenate([members[k] for k in rng.integers(0, len(ids), len(ids))])
+        values.append(spearmanr(a[rows], b[rows]).statistic)
+    alpha = 1 - level
+    low, high = np.nanquantile(np.asarray(values, dtype=float), [alpha / 2, 1 - alpha / 2])
+    return float(low), float(high)
+
+
+def score(critic, test, interval_seed: int | None = None) -> list[tuple[str, float]]:
+    """Errors and rank agreement of a critic's predictions on held-out samples; with ``interval_seed``, also the
+    Spearman correlations' 95 % intervals over held-out episodes (``<metric>_ci_low`` / ``_ci_high``)."""
     predicted = critic.predict(test.queries(critic.with_history))
     own = test.target(critic.target)
     future = test.error_future
-    return [("mae_own_target", float(np.mean(np.abs(predicted - own)))),
-            ("mae_future", float(np.mean(np.abs(predicted - future)))),
-            ("spearman_future", float(spearmanr(predicted, future).statistic)),
-            ("spearman_own_target", float(spearmanr(predicted, own).statistic)),
-            ("mean_predicted", float(np.mean(predicted))), ("mean_actual_future", float(np.mean(future)))]
+    out = [("mae_own_target", float(np.mean(np.abs(predicted - own)))),
+           ("mae_future", float(np.mean(np.abs(predicted - future)))),
+           ("spearman_future", float(spearmanr(predicted, future).statistic)),
+           ("spearman_own_target", float(spearmanr(predicted, own).statistic)),
+           ("mean_predicted", float(np.mean(predicted))), ("mean_actual_future", float(np.mean(future)))]
+    if interval_seed is not None:
+        for name, target in (("spearman_future", future), ("spearman_own_target", own)):
+            low, high = episode_bootstrap_spearman(predicted, target, test.episode, interval_seed)
+            out += [(f"{name}_ci_low", low), (f"{name}_ci_high", high)]
+    return out
 
 
 def run_cell(cell: Cell) -> list[tuple]:
@@ -65,7 +92,9 @@ def run_cell(cell: Cell) -> list[tuple]:
     rows = []
     for name in cell.critics:
         critic = make_critic(name, ctx)
-        rows += [(name, cell.fraction, cell.seed, int(keep.sum()), m, v) for m, v in score(critic, setup.test)]
+        # The calibration cell (all critic data, seed 0, the K sweep's) also gives the correlations' intervals.
+        seed = int_seed(sc.seed, "critic_sweep_intervals") if cell.k_sweep else None
+        rows += [(name, cell.fraction, cell.seed, int(keep.sum()), m, v) for m, v in score(critic, setup.test, seed)]
         if cell.k_sweep and isinstance(getattr(critic, "gp", None), LocalGP):
             rows += _k_sweep(name, critic, train, setup.test, cell)
     return rows

@@ -28,6 +28,10 @@ SWEEP_HEADERS = {"critic": "critic", "fraction": "% of critic episodes", "metric
                  "train_samples": "samples"}
 SWEEP_FORMATS = {"fraction": lambda f: f"{100 * f:g}", "mean": "{:.3f}", "ci_low": "{:.3f}", "ci_high": "{:.3f}"}
 CALIBRATION_HEADERS = {"critic": "critic", "spearman_future": ("future error", "Spearman"),
+                       "spearman_future_ci_low": ("future error", "Spearman low"),
+                       "spearman_future_ci_high": ("future error", "Spearman high"),
+                       "spearman_own_target_ci_low": ("own target", "Spearman low"),
+                       "spearman_own_target_ci_high": ("own target", "Spearman high"),
                        "mae_future": ("future error", "MAE (mm)"), "spearman_own_target": ("own target", "Spearman"),
                        "mae_own_target": ("own target", "MAE (mm)"), "mean_predicted": "mean predicted (mm)",
                        "mean_actual_future": "mean actual future error (mm)"}
@@ -40,6 +44,14 @@ CHANGES_HEADERS = {"segment": "segment", "changes": "changes", "n": "samples",
 CHANGES_FORMATS = {"mean_error_mm": "{:.3f}", "ci_low": "{:.3f}", "ci_high": "{:.3f}", "mean_steps": "{:.1f}"}
 
 
+def _with_ci(row: pd.Series, metric: str) -> str:
+    """A calibration value with its interval over held-out episodes where the run has one."""
+    lo, hi = row.get(f"{metric}_ci_low"), row.get(f"{metric}_ci_high")
+    if lo is None or hi is None or not (np.isfinite(lo) and np.isfinite(hi)):
+        return f"{row[metric]:.3f}"
+    return f"{row[metric]:.3f} [{lo:.2f}, {hi:.2f}]"
+
+
 def write_critic_sweep_report(run_dir: str | Path) -> str:
     """Fig. 3 (critic error vs its data) and the calibration table of every critic."""
     run_dir = Path(run_dir)
@@ -48,6 +60,8 @@ def write_critic_sweep_report(run_dir: str | Path) -> str:
     study = manifest["resolved"]["critic_sweep"]
     k_rows = table[table["metric"].str.startswith("k") & table["metric"].str.contains(":")]
     table = table.drop(k_rows.index)
+    intervals = table["metric"].str.endswith(("_ci_low", "_ci_high"))  # the calibration's, not Fig. 3's
+    calib_intervals, table = table[intervals], table[~intervals]
     rows = []
     for (critic, fraction, metric), g in table.groupby(["critic", "fraction", "metric"]):
         mean, lo, hi, n = mean_ci(g["value"], lower=0.0 if metric in NON_NEGATIVE else None)
@@ -69,6 +83,9 @@ def write_critic_sweep_report(run_dir: str | Path) -> str:
 
     calib = table[(table["fraction"] == 1.0) & (table["seed"] == 0)]
     cal = calib.pivot_table(index="critic", columns="metric", values="value").reindex(study["calibration"])
+    if len(calib_intervals):  # runs made before the calibration had intervals have none
+        ci = calib_intervals.pivot_table(index="critic", columns="metric", values="value")
+        cal = cal.join(ci.reindex(study["calibration"]))
     write_report_table(cal.reset_index(), run_dir / "calibration", CALIBRATION_HEADERS,
                        {m: "{:.3f}" for m in cal.columns})
     lines = report_header(manifest, "Critic data-size study and calibration", run_dir)
@@ -83,18 +100,19 @@ def write_critic_sweep_report(run_dir: str | Path) -> str:
                  for c in study["critics"]]
         lines.append(f"| {100 * fraction:g} | {int(g['train_samples'].median())} | " + " | ".join(cells) + " |")
     lines += ["", "Calibration (all critic data, seed 0): how well each critic's prediction foresees the model's "
-              "actual future rollout error on the held-out samples (Spearman rank correlation, mean absolute "
-              "error in mm), and the same against its own training target. The self-uncertainty baselines "
-              "(ENSEMBLE, MC-DROPOUT) predict a spread, not an error: their rank correlation is the fair "
-              "comparison.", "",
+              "actual future rollout error on the held-out samples (Spearman rank correlation, with a 95 % interval "
+              "over held-out episodes where the run has one: whole episodes resampled, since a trajectory's windows "
+              "are not independent; mean absolute error in mm), and the same against its own training target. "
+              "The self-uncertainty baselines (ENSEMBLE, MC-DROPOUT) predict a spread, not an error: their rank "
+              "correlation is the fair comparison.", "",
               "| critic | Spearman (future error) | MAE (future error, mm) | Spearman (own target) | "
               "MAE (own target, mm) | mean predicted (mm) |", "| --- | --- | --- | --- | --- | --- |"]
     for critic, r in cal.iterrows():
         if r.isna().all():
             lines.append(f"| {critic} | NA | NA | NA | NA | NA |")
             continue
-        lines.append(f"| {critic} | {r['spearman_future']:.3f} | {r['mae_future']:.3f} | "
-                     f"{r['spearman_own_target']:.3f} | {r['mae_own_target']:.3f} | {r['mean_predicted']:.3f} |")
+        lines.append(f"| {critic} | {_with_ci(r, 'spearman_future')} | {r['mae_future']:.3f} | "
+                     f"{_with_ci(r, 'spearman_own_target')} | {r['mae_own_target']:.3f} | {r['mean_predicted']:.3f} |")
     if len(k_rows):
         k_rows = k_rows.assign(k=k_rows["metric"].str.split(":").str[0].str[1:].astype(int),
                                what=k_rows["metric"].str.split(":").str[1])
