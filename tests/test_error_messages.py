@@ -135,3 +135,16 @@ def test_many_set_overrides_are_counted_on_the_first_line(capsys):
     [message] = messages(capsys.readouterr().err)
     assert message.splitlines()[0] == f"{PREFIX}{HORSESHOE}: invalid scenario (profile quick, 10 --set overrides):"
     assert_readable(message, HORSESHOE, "planning.seeds", "greater than 0 (got 0)")
+
+
+def test_report_on_a_copy_without_its_tables_names_the_missing_table(tmp_path, capsys):
+    import shutil
+
+    from conftest import ROOT
+
+    copy = tmp_path / "run"
+    result = ROOT / "results" / "critic_data_sweep" / "default"
+    shutil.copytree(result, copy, ignore=shutil.ignore_patterns("*.parquet"))
+    assert main(["report", str(copy)]) == 1
+    err = capsys.readouterr().err
+    assert f"{copy}/critic_sweep.parquet: no such table" in err and "stores its tables as parquet" in err

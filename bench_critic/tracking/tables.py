@@ -27,5 +27,8 @@ def read_table(stem: str | Path, schema: TableSchema | None = None) -> pd.DataFr
     """Read ``<stem>.parquet``; with a ``schema``, check it (:meth:`TableSchema.check`: a ``ValueError`` naming
     the file when it does not fit; an empty table stored without columns comes back with the declared ones)."""
     path = Path(stem).with_suffix(".parquet")
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such table (a run directory stores its tables as parquet files; a copy "
+                                "without them cannot be rebuilt from)")
     table = pd.read_parquet(path)
     return table if schema is None else schema.check(table, str(path))
