@@ -26,7 +26,8 @@ SETS = [f"data.episodes={EPISODES}", "data.max_steps=150", "hand.failure.overloa
         "critics.samples=200", "critics.hyper_subsample=100", "planning.variants=[STANDARD]", "planning.seeds=1",
         "planning.rollouts=1", "planning.planner.iterations=100", "planning.goals.0.center=[0.0, -96.0]",
         "planning.goals.0.obstacles=[]"]
-TIMING = ["plan_time_s", "nodes_per_s", "time_to_first_s", "best_cost_trace"]
+TIMING = ["plan_time_s", "nodes_per_s", "time_to_first_s", "best_cost_trace", "setup_s", "planning_s",
+          "execution_s", "cell_s"]
 
 
 def command(out: Path, *extra: str) -> list[str]:

@@ -19,7 +19,8 @@ from bench_critic.tracking.tables import read_table
 from conftest import SCENARIOS, suite_quick
 
 # Wall-clock figures differ between any two runs; everything else must not.
-TIMING = ["plan_time_s", "nodes_per_s", "time_to_first_s", "best_cost_trace"]
+TIMING = ["plan_time_s", "nodes_per_s", "time_to_first_s", "best_cost_trace", "setup_s", "planning_s",
+          "execution_s", "cell_s"]
 TINY = {"planning": {"variants": ["STANDARD", "CRITIC"], "seeds": 2, "rollouts": 2, "planner": {"iterations": 600}}}
 
 
@@ -67,6 +68,11 @@ def test_resume_after_a_kill_equals_an_uninterrupted_run(tiny_planning, quick_ca
     whole = run(tiny_planning, tmp_path / "whole", quick_cache, SerialExecutor())
     again = run(tiny_planning, tmp_path / "again", quick_cache, SerialExecutor())
     assert_same(tables(whole.path), tables(again.path))  # same seed, same tables
+    plans = read_table(whole.path / "plans")  # each cell's time by part: the parts within the whole, all measured
+    parts = plans[["setup_s", "planning_s", "execution_s"]]
+    assert (parts >= 0).all().all() and (parts.sum(axis=1) <= plans["cell_s"]).all()
+    assert (plans["planning_s"] >= plans["plan_time_s"]).all() and (plans["execution_s"] > 0).any()
+    assert "## Where the time went" in (whole.path / "report.md").read_text()
 
     killed = RunDir.create(tiny_planning, "test", tmp_path / "killed")
     with pytest.raises(Killed):

@@ -21,6 +21,7 @@ all.
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -206,6 +207,7 @@ def run_cell(cell: Cell) -> dict[str, list[dict]]:
     import torch
 
     torch.set_num_threads(1)
+    started = time.perf_counter()
     sc, cfg = cell.scenario, cell.scenario.planning
     setup = planning_setup(sc, cell.cache_root)
     problem = setup.problems[cell.goal]
@@ -215,7 +217,9 @@ def run_cell(cell: Cell) -> dict[str, list[dict]]:
     cost = make_cost(spec.cost, critic, n_h)
     planner_cfg = cfg.planner_for(spec.name)
     planner = make_planner(planner_cfg, problem, setup.critics.model, cost, setup.classifier)
+    prepared = time.perf_counter()  # the data, models and critics (loaded or fitted once per worker process)
     plan = planner.solve(stream(sc.seed, "plan", cell.goal, cell.seed))
+    planned = time.perf_counter()
 
     def replanner(posed: Problem, seed, iterations: int | None) -> Plan:  # the variant's planner, from elsewhere
         return make_planner(planner_cfg, posed, setup.critics.model, cost, setup.classifier).solve(seed, iterations)
@@ -273,6 +277,7 @@ def run_cell(cell: Cell) -> dict[str, list[dict]]:
                 poses += [{**ids, "rollout": r.index, "step": t, **dict(zip(POSE_NAMES, map(float, pose), strict=True)),
                            **dict(zip(GEOMETRY_NAMES, map(float, r.geometry), strict=True))}
                           for t, pose in enumerate(r.poses)]
+    executed_at = time.perf_counter()
     tree = []
     if detail and plan.tree is not None:
         nodes = plan.tree
@@ -283,6 +288,9 @@ def run_cell(cell: Cell) -> dict[str, list[dict]]:
         values = segment_scores(plan, CriticEdges(None, critic, n_h))
         scores.append({**ids, "critic": name, "sum_mm": float(values.sum()), "mean_mm": float(values.mean()),
                        "weighted_mm": float(np.average(values, weights=plan.segment_durations))})
+    # Where the cell's time went (wall clock, this worker): what reports add up per stage of a study.
+    plan_row.update(setup_s=prepared - started, planning_s=planned - prepared, execution_s=executed_at - planned,
+                    cell_s=time.perf_counter() - started)
     out = {"plans": [plan_row], "rollouts": rollouts, "paths": paths, "scores": scores, "edges": edges,
            "hand_poses": poses, "tree": tree}
     return {**out, "replans": replans} if cfg.execution.replans else out

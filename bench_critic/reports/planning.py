@@ -263,9 +263,33 @@ def write_planning_report(run_dir: str | Path) -> str:
               "![plans](plans.png)", "", "![success rate](success.png)", "",
               "Anytime behaviour: share of plans solved, best cost relative to each plan's final best, and the best "
               "solution's path length over the search's wall time (median and interquartile band over plans):", "",
-              "![anytime](anytime.png)", "", *_replay_lines(run_dir), "## What this does not show", "",
+              "![anytime](anytime.png)", "", *_time_lines(plans), *_replay_lines(run_dir),
+              "## What this does not show", "",
               *_caveats(summary, plans, rollouts), ""]
     return write_report(run_dir, lines)
+
+
+def _time_lines(plans) -> list[str]:
+    """Where the plans' cells spent their time (the plans table's ``*_s`` parts; runs before them have none)."""
+    parts = ("setup_s", "planning_s", "execution_s", "cell_s")
+    if not set(parts) <= set(plans.columns) or plans["cell_s"].isna().all():
+        return []
+    total = plans.groupby("variant", sort=False)[list(parts)].sum()
+    lines = ["## Where the time went", "",
+             "Wall time of the plans' cells in their worker processes, summed per variant: loading or fitting the "
+             "data, models and critics (once per worker, so in that worker's first cell), planning, executing the plan "
+             "(the rollouts, with any replans and the scoring of executed edges) and the rest (tables). Shares of "
+             "each variant's total; the median cell beside them (this run's machine and load).", "",
+             "| variant | cells | total (s) | setup | planning | execution | rest | median cell (s) |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for variant, r in total.iterrows():
+        rest = r["cell_s"] - r["setup_s"] - r["planning_s"] - r["execution_s"]
+        share = [fmt_number(100 * v / r["cell_s"], 0) + " %" for v in (r["setup_s"], r["planning_s"],
+                                                                        r["execution_s"], rest)]
+        median = plans.loc[plans["variant"] == variant, "cell_s"].median()
+        lines.append(f"| {variant} | {int((plans['variant'] == variant).sum())} | {fmt_number(r['cell_s'], 0)} | "
+                     + " | ".join(share) + f" | {fmt_number(median, 1)} |")
+    return [*lines, ""]
 
 
 def _replay_lines(run_dir: Path) -> list[str]:

@@ -175,10 +175,14 @@ PLANS = TableSchema("plans", _columns(
     ("nodes", "int64"), ("time_to_first_s", "float64"), ("iteration_to_first", "int64"), ("plan_time_s", "float64"),
     ("nodes_per_s", "float64"), ("model_calls", "int64"), ("critic_calls", "int64"), ("solutions", "int64"),
     ("pruned", "int64"), ("invalid_candidates", "int64"),
-    ("last_improvement_iteration", "int64", None, True), ("best_cost_trace", "str", None, True)))
+    ("last_improvement_iteration", "int64", None, True), ("best_cost_trace", "str", None, True),
+    ("setup_s", "float64", None, True), ("planning_s", "float64", None, True), ("execution_s", "float64", None, True),
+    ("cell_s", "float64", None, True)))
 """One row per plan (``experiments/planning.py``). ``best_cost_trace``: json
 ``[[iteration, time_s, cost, path_length_mm], ...]`` at each improvement of the best solution (runs before the
-length was traced hold the first three)."""
+length was traced hold the first three). ``setup_s``, ``planning_s``, ``execution_s`` (the rollouts, with their
+replans and the executed edges' scoring) and ``cell_s`` (all of it, tables included): the plan's cell's wall time
+by part, in its worker (runs before these were recorded have none)."""
 
 ROLLOUTS = TableSchema("rollouts", _columns(
     *_PLAN_IDS, ("rollout", "int64"), ("success", "bool"), ("outcome", "str", OUTCOMES), ("rmse_mm", "float64"),
