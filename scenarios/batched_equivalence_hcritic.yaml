@@ -2,7 +2,7 @@
 # H-CRITIC at B = 1, 8 and 32 on the horseshoe family's first four layouts (horseshoe_family.yaml, drawn
 # identically: a layout's draw depends only on its index), 10 plan seeds each: 40 plan pairs per B against B = 1,
 # each B with the same budget of 4,000 node expansions (B = 8 is 500 rounds), so the batched plans cost less time.
-# The family verdict's TOST runs at +/- 5 points of rollout success (issue 23, item 5); the report also gives the
+# The family verdict's TOST runs at +/- 5 points of rollout success; the report also gives the
 # planned path length relative to B = 1 (the criterion there: within +/- 5 %) and the planning-time ratio.
 # batched_equivalence_standard.yaml is the same for STANDARD.
 name: batched_equivalence_hcritic
