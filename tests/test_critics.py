@@ -10,6 +10,7 @@ from bench_critic.critics.context import CriticContext, make_critic
 from bench_critic.critics.registry import CRITICS, Critic
 from bench_critic.models.config import ModelsConfig
 from bench_critic.models.fitting import transition_model
+from bench_critic.reports.intervals import MIN_INTERVAL_EPISODES
 from bench_critic.tracking.tables import read_table
 
 from conftest import SCENARIOS
@@ -152,14 +153,22 @@ def test_critic_sweep_quick_end_to_end(tmp_path):
     ks = len(json.loads((tmp_path / "run" / "manifest.json").read_text())["resolved"]["critic_sweep"]["k_values"])
     local = [e.name for e in CRITICS.entries() if e.module == "bench_critic.critics.local_gp"]
     # ... and, in the calibration cell, each critic's two Spearman intervals over held-out episodes (2 values each)
-    assert len(table) == (2 * 2 * 3 + len(CRITICS.names()) - 3) * 6 + len(local) * ks * 3 + len(CRITICS.names()) * 4
-    assert not table["value"].isna().any()
+    # and the number of those episodes
+    assert len(table) == (2 * 2 * 3 + len(CRITICS.names()) - 3) * 6 + len(local) * ks * 3 + len(CRITICS.names()) * 5
+    intervals = table["metric"].str.endswith(("_ci_low", "_ci_high"))
+    assert not table[~intervals]["value"].isna().any()
     full = table[(table["fraction"] == 1.0) & (table["seed"] == 0)].pivot_table(index="critic", columns="metric",
-                                                                                 values="value")
-    for metric in ("spearman_future", "spearman_own_target"):  # each interval holds its estimate, inside [-1, 1]
+                                                                                 values="value", dropna=False)
+    held_out = int(full["held_out_episodes"].iloc[0])
+    report = (tmp_path / "run" / "report.md").read_text()
+    assert f"The held-out samples come from {held_out} episodes" in report
+    for metric in ("spearman_future", "spearman_own_target"):
         low, high = full[f"{metric}_ci_low"], full[f"{metric}_ci_high"]
-        assert ((-1 <= low) & (low <= full[metric]) & (full[metric] <= high) & (high <= 1)).all()
-        assert ((high - low) > 0).all()
+        if held_out >= MIN_INTERVAL_EPISODES:  # each interval holds its estimate, inside [-1, 1]
+            assert ((-1 <= low) & (low <= full[metric]) & (full[metric] <= high) & (high <= 1)).all()
+            assert ((high - low) > 0).all()
+        else:  # too few trajectories to bound anything: no interval, and the report says why
+            assert low.isna().all() and high.isna().all() and "no interval is given" in report
     assert "| H-CRITIC | 3 |" in (tmp_path / "run" / "report.md").read_text()
     calibration = read_table(tmp_path / "run" / "calibration")
     assert list(calibration["critic"]) == list(CRITICS.names())  # every registered critic, in registration order

@@ -22,6 +22,7 @@ from bench_critic.critics.local_gp import LocalGP
 from bench_critic.critics.setup import critic_context, prepare
 from bench_critic.data.store import take_fraction
 from bench_critic.executors import Executor
+from bench_critic.reports.intervals import MIN_INTERVAL_EPISODES
 from bench_critic.scenario import Scenario
 from bench_critic.seeding import int_seed
 from bench_critic.tracking.rundir import RunDir
@@ -45,9 +46,10 @@ SPEARMAN_RESAMPLES = 1000  # the calibration's bootstrap over held-out episodes
 def episode_bootstrap_spearman(a: np.ndarray, b: np.ndarray, episodes: np.ndarray, seed: int,
                                resamples: int = SPEARMAN_RESAMPLES, level: float = 0.95) -> tuple[float, float]:
     """A percentile interval of Spearman(a, b) that resamples whole episodes with replacement: a held-out
-    episode's samples are windows along one trajectory, so they are not independent, and the episode is the unit."""
+    episode's samples are windows along one trajectory, so they are not independent, and the episode is the unit.
+    NaN with fewer than ``MIN_INTERVAL_EPISODES`` episodes."""
     ids, codes = np.unique(np.asarray(episodes), return_inverse=True)
-    if len(ids) < 2:
+    if len(ids) < MIN_INTERVAL_EPISODES:
         return float("nan"), float("nan")
     members = [np.flatnonzero(codes == k) for k in range(len(ids))]
     rng = np.random.default_rng(seed)
@@ -75,6 +77,7 @@ def score(critic, test, interval_seed: int | None = None) -> list[tuple[str, flo
         for name, target in (("spearman_future", future), ("spearman_own_target", own)):
             low, high = episode_bootstrap_spearman(predicted, target, test.episode, interval_seed)
             out += [(f"{name}_ci_low", low), (f"{name}_ci_high", high)]
+        out.append(("held_out_episodes", float(len(np.unique(test.episode)))))
     return out
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bench_critic.plan_names import DEFAULT_PLANNER, SOLVED, shorthand
+from bench_critic.plan_names import DEFAULT_PLANNER, SOLVED, STANDARD, shorthand
 from bench_critic.reports.common import fmt_interval, fmt_number
 from bench_critic.reports.intervals import bootstrap_mean_ci
 from bench_critic.reports.planning_stats import paired_comparison
@@ -106,7 +106,7 @@ def _baseline(t: pd.DataFrame) -> str:
     """The variant a run's differences are taken from: the one without a difference (STANDARD where it is there,
     else the run's first variant, as reports/planning_stats.paired_comparison chooses)."""
     base = t[~np.isfinite(t["diff_pts"].astype(float))]["variant"]
-    return str(base.iloc[0]) if len(base) == 1 else "STANDARD"
+    return str(base.iloc[0]) if len(base) == 1 else STANDARD
 
 
 def leaderboard(table: pd.DataFrame, skipped: list[str], command: str) -> str:

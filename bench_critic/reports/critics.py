@@ -12,7 +12,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from bench_critic.reports.common import report_header, save_fig, write_report  # noqa: E402
-from bench_critic.reports.intervals import mean_ci  # noqa: E402
+from bench_critic.reports.intervals import MIN_INTERVAL_EPISODES, mean_ci  # noqa: E402
 from bench_critic.reports.latex import write_report_table  # noqa: E402
 from bench_critic.tracking.rundir import read_manifest  # noqa: E402
 from bench_critic.tracking.schemas import ACTION_CHANGES, CRITIC_MAP, CRITIC_SWEEP, MAP_DIRECTIONS  # noqa: E402
@@ -60,7 +60,7 @@ def write_critic_sweep_report(run_dir: str | Path) -> str:
     study = manifest["resolved"]["critic_sweep"]
     k_rows = table[table["metric"].str.startswith("k") & table["metric"].str.contains(":")]
     table = table.drop(k_rows.index)
-    intervals = table["metric"].str.endswith(("_ci_low", "_ci_high"))  # the calibration's, not Fig. 3's
+    intervals = table["metric"].str.endswith(("_ci_low", "_ci_high", "held_out_episodes"))  # the calibration's
     calib_intervals, table = table[intervals], table[~intervals]
     rows = []
     for (critic, fraction, metric), g in table.groupby(["critic", "fraction", "metric"]):
@@ -83,8 +83,10 @@ def write_critic_sweep_report(run_dir: str | Path) -> str:
 
     calib = table[(table["fraction"] == 1.0) & (table["seed"] == 0)]
     cal = calib.pivot_table(index="critic", columns="metric", values="value").reindex(study["calibration"])
+    held_out = calib_intervals[calib_intervals["metric"] == "held_out_episodes"]["value"]
+    calib_intervals = calib_intervals[calib_intervals["metric"] != "held_out_episodes"]
     if len(calib_intervals):  # runs made before the calibration had intervals have none
-        ci = calib_intervals.pivot_table(index="critic", columns="metric", values="value")
+        ci = calib_intervals.pivot_table(index="critic", columns="metric", values="value", dropna=False)
         cal = cal.join(ci.reindex(study["calibration"]))
     write_report_table(cal.reset_index(), run_dir / "calibration", CALIBRATION_HEADERS,
                        {m: "{:.3f}" for m in cal.columns})
@@ -113,6 +115,12 @@ def write_critic_sweep_report(run_dir: str | Path) -> str:
             continue
         lines.append(f"| {critic} | {_with_ci(r, 'spearman_future')} | {r['mae_future']:.3f} | "
                      f"{_with_ci(r, 'spearman_own_target')} | {r['mae_own_target']:.3f} | {r['mean_predicted']:.3f} |")
+    if len(held_out):
+        n = int(held_out.iloc[0])
+        lines += ["", f"The held-out samples come from {n} episodes; " + (
+            "the intervals resample them." if n >= MIN_INTERVAL_EPISODES else
+            f"with fewer than {MIN_INTERVAL_EPISODES} no interval is given (a bootstrap over so few trajectories "
+            "bounds nothing): these correlations are of few trajectories, not of the hand.")]
     if len(k_rows):
         k_rows = k_rows.assign(k=k_rows["metric"].str.split(":").str[0].str[1:].astype(int),
                                what=k_rows["metric"].str.split(":").str[1])

@@ -5,6 +5,10 @@ from __future__ import annotations
 import numpy as np
 from scipy import stats
 
+# Fewer clusters (episodes) than this give a cluster bootstrap no interval: resampling a handful of trajectories
+# bounds nothing (the critics hold out two or three of the 16 real T42 recordings; the percentile interval over them
+# missed its own estimate).
+MIN_INTERVAL_EPISODES = 10
 
 def _too_few(v: np.ndarray) -> tuple[float, float, float, int] | None:
     """(mean, NaN, NaN, n) when fewer than two values leave no interval to estimate, else None."""
