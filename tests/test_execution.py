@@ -327,6 +327,11 @@ def test_a_replanning_run_stores_one_row_per_replan(quick_cache, quick_data, tmp
         ran = int(rollouts.loc[rollouts["rollout"] == k, "steps_executed"].iloc[0])
         assert group["step"].max() <= ran
     assert (out / "replans.csv").is_file() and (out / "report.md").is_file()
+    report = (out / "report.md").read_text()  # the report says how the plans were executed, not "open loop"
+    found = int((replans["status"] == "solved").sum())
+    assert "executed with `replan` (iterations 300, k 10, max_replans 2, max_steps 1000: " in report
+    assert f": {len(replans)} replans, {found} of them found a plan;" in report
+    assert "rolled out open loop" not in report and "- Rollouts in the physics engine only" in report
 
 
 # ---------------------------------------------------------------------- settings

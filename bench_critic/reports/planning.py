@@ -165,7 +165,7 @@ def _paired_markdown(paired: pd.DataFrame, rollouts: pd.DataFrame) -> list[str]:
     return [*lines, ""]
 
 
-def _caveats(summary: pd.DataFrame, plans: pd.DataFrame, rollouts: pd.DataFrame) -> list[str]:
+def _caveats(summary: pd.DataFrame, plans: pd.DataFrame, rollouts: pd.DataFrame, open_loop: bool = True) -> list[str]:
     """The "What this does not show" bullets, from the data."""
     variants = list(dict.fromkeys(summary["variant"].astype(str)))
     per_variant = ", ".join(f"{v}: {_span(summary[summary['variant'] == v]['n_plans'])}" for v in variants)
@@ -198,9 +198,24 @@ def _caveats(summary: pd.DataFrame, plans: pd.DataFrame, rollouts: pd.DataFrame)
     if len(empty):
         cells = ", ".join(f"{r['variant']} at goal {r['goal']} ({r['n_plans']} plans)" for _, r in empty.iterrows())
         out.append(f"- Zero solved plans: {cells}; those cells have no path length, success rate or RMSE.")
-    out.append("- Open-loop rollouts in the physics engine only: no real hand, and one transition model and one "
-               "set of critics behind every plan.")
+    out.append(f"- {'Open-loop rollouts' if open_loop else 'Rollouts'} in the physics engine only: no real hand, and "
+               "one transition model and one set of critics behind every plan.")
     return out
+
+
+OPEN_LOOP = "rolled out open loop"
+
+
+def _executed(manifest: dict, run_dir: Path) -> str:
+    """How the run executed its plans (``planning.execution``): open loop, or with its replans counted."""
+    execution = (((manifest.get("resolved") or {}).get("planning") or {}).get("execution") or {})
+    if execution.get("name", "open_loop") == "open_loop" or not (run_dir / "replans.parquet").is_file():
+        return OPEN_LOOP
+    replans = read_table(run_dir / "replans")
+    found = int((replans["status"] == "solved").sum()) if len(replans) else 0
+    settings = ", ".join(f"{k} {v}" for k, v in execution.items() if k != "name")
+    return (f"executed with `{execution['name']}` ({settings}: {len(replans)} replans, {found} of them found a plan; "
+            "the `replans` table has one row per replan)")
 
 
 def write_planning_report(run_dir: str | Path) -> str:
@@ -241,7 +256,7 @@ def write_planning_report(run_dir: str | Path) -> str:
         family_lines = family_markdown(family, per_layout)
     lines += [f"{len(plans)} plans ({int((plans['status'] == 'solved').sum())} solved) over "
               f"{summary['goal'].nunique()} goals and {summary['variant'].nunique()} variants; "
-              f"{rollouts['plan_id'].nunique()} plans were rolled out open loop on the simulated hand "
+              f"{rollouts['plan_id'].nunique()} plans were {_executed(manifest, run_dir)} on the simulated hand "
               f"({len(rollouts)} rollouts). Table I layout: "
               "planned path length (mean over solved plans), rollout success rate and the RMSE between the "
               "rollouts' and the plan's object positions (mean over successful rollouts; NA where none "
@@ -265,7 +280,7 @@ def write_planning_report(run_dir: str | Path) -> str:
               "solution's path length over the search's wall time (median and interquartile band over plans):", "",
               "![anytime](anytime.png)", "", *_time_lines(plans), *_replay_lines(run_dir),
               "## What this does not show", "",
-              *_caveats(summary, plans, rollouts), ""]
+              *_caveats(summary, plans, rollouts, _executed(manifest, run_dir) == OPEN_LOOP), ""]
     return write_report(run_dir, lines)
 
 
