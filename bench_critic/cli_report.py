@@ -52,6 +52,8 @@ def cmd_report(args: argparse.Namespace) -> int:
             target = Path(args.out) / Path(run_dir).resolve().name if len(args.run_dirs) > 1 else Path(args.out)
             shutil.copytree(run_dir, target, dirs_exist_ok=True, ignore=shutil.ignore_patterns("cells", "*.rrd"))
         kind = _report_builder(run_dir, manifest)
+        if args.out and getattr(kind, "trim", None) is not None:
+            kind.trim(target)  # the copy cut to what its report reads (a family's paths: the figure's layouts)
         kind.report(target)
         print(f"{run_dir}: report rebuilt{f' in {target}' if args.out else ''}")
         if args.recording and getattr(kind, "record", None) is not None:

@@ -424,3 +424,45 @@ def test_a_non_negative_quantitys_interval_stops_at_zero_and_keeps_its_upper_end
     m0, lo0, hi0, n0 = mean_ci(values, lower=0.0)
     assert (m0, hi0, n0) == (mean, hi, n) and lo0 == 0.0
     assert mean_ci([1.0, 1.1, 0.9], lower=0.0)[1] == mean_ci([1.0, 1.1, 0.9])[1]  # unchanged when already above
+
+
+def test_a_family_copy_keeps_the_figures_paths_and_rebuilds_the_same_report(tmp_path, monkeypatch):
+    """``report --out`` of a family run (what results/ commits) whose paths are too large keeps the paths of the
+    layouts the plans figure draws, says so, rebuilds to the same report in place, and refuses to rewrite a recording
+    from the cut paths; paths small enough are copied whole."""
+    from bench_critic.cli import main
+    from bench_critic.experiments.planning import record
+    from bench_critic.reports import planning
+    from bench_critic.reports.planning import FIGURE_LAYOUTS
+
+    goals = FIGURE_LAYOUTS + 1  # one goal per layout: the last one is not drawn
+    specs = {(v, g, s): (100.0 + g, [(SUCCESS, 2.0)] * 5 + [("collision", 5.0)] * 5)
+             for v in ("STANDARD", "H-CRITIC") for g in range(goals) for s in range(2)}
+    run = _run_dir(tmp_path / "run", specs)
+    atomic_write_json(run / "problem.json", {"problems": [{**_problem(g), "layout": g} for g in range(goals)]})
+    atomic_write_json(run / "manifest.json", {**json.loads((run / "manifest.json").read_text()), "status": "complete",
+                                              "kind": "planning"})
+    whole = tmp_path / "whole"
+    assert main(["report", str(run), "--out", str(whole)]) == 0
+    pd.testing.assert_frame_equal(read_table(whole / "paths"), read_table(run / "paths"))
+    assert "paths_layouts" not in json.loads((whole / "manifest.json").read_text())
+    monkeypatch.setattr(planning, "PATHS_LIMIT_BYTES", (run / "paths.parquet").stat().st_size - 1)
+    copy = tmp_path / "copy"
+    assert main(["report", str(run), "--out", str(copy)]) == 0
+    assert main(["report", str(run)]) == 0
+
+    full, cut = read_table(run / "paths"), read_table(copy / "paths")
+    dropped = {f"{v}/g{FIGURE_LAYOUTS}/s{s}" for v in ("STANDARD", "H-CRITIC") for s in range(2)}
+    assert set(full["plan_id"]) - set(cut["plan_id"]) == dropped
+    pd.testing.assert_frame_equal(cut, full[~full["plan_id"].isin(dropped)].reset_index(drop=True))
+    assert json.loads((copy / "manifest.json").read_text())["paths_layouts"] == FIGURE_LAYOUTS
+    assert "paths_layouts" not in json.loads((run / "manifest.json").read_text())
+    for name in ("summary", "family", "family_layouts", "paired"):
+        pd.testing.assert_frame_equal(read_table(copy / name), read_table(run / name))
+    mine, theirs = (copy / "report.md").read_text(), (run / "report.md").read_text()
+    note = next(line for line in mine.splitlines() if line.startswith("This copy of the run"))
+    assert f"first {FIGURE_LAYOUTS} layouts only" in note and note not in theirs
+    assert mine.replace(note + "\n\n", "") == theirs
+    assert main(["report", str(copy)]) == 0 and (copy / "report.md").read_text() == mine  # rebuilds unchanged
+    with pytest.raises(ValueError, match="paths_layouts: this copy keeps the paths of the first"):
+        record(copy)

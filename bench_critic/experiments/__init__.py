@@ -7,6 +7,8 @@ tables and report into the run directory; its report builder rebuilds the report
 data cannot hold (a goal outside the workspace): ``bench-critic run`` calls it after the collection and before
 a run directory exists or any model is trained. ``record(run_dir)``, where a kind logs a Rerun recording,
 rewrites it from the stored tables (``bench-critic report --recording``) and returns its size in bytes.
+``trim(run_dir)``, where a kind has one, cuts a copy made with ``bench-critic report --out`` (what ``results/``
+commits) down to the tables its report reads, saying so in the copy's manifest.
 
 The built-in kinds are registered below by reference (:class:`~bench_critic.registry.Lazy`): validating a scenario
 reads a kind's name and sections without importing its module, which is imported when the kind first runs or
@@ -29,20 +31,22 @@ class Kind:
     check: Callable | None = None
     record: Callable | None = None
     rolls_out: bool = False  # runs plans on the hand itself: refuses a recorded system (``data.recorded``)
+    trim: Callable | None = None
 
 
 KINDS: Registry[Kind] = Registry("scenario kind")
 
 
 def _builtin(module: str, sections: tuple[str, ...] = (), check: str | None = None, record: str | None = None,
-             rolls_out: bool = False) -> Kind:
-    """A built-in kind: ``run`` and ``report`` of ``bench_critic.experiments.<module>``, and the ``check`` and
-    ``record`` named ``"<module>:<function>"`` where it has them; each imported when first called."""
+             rolls_out: bool = False, trim: str | None = None) -> Kind:
+    """A built-in kind: ``run`` and ``report`` of ``bench_critic.experiments.<module>``, and the ``check``,
+    ``record`` and ``trim`` named ``"<module>:<function>"`` where it has them; each imported when first called."""
 
     def ref(name: str | None) -> Lazy | None:
         return None if name is None else Lazy(f"{__name__}.{name}")
 
-    return Kind(ref(f"{module}:run"), ref(f"{module}:report"), sections, ref(check), ref(record), rolls_out)
+    return Kind(ref(f"{module}:run"), ref(f"{module}:report"), sections, ref(check), ref(record), rolls_out,
+                ref(trim))
 
 
 KINDS.register("collect", _builtin("collect"),
@@ -56,7 +60,7 @@ KINDS.register("action_changes", _builtin("action_changes"),
 KINDS.register("critic_map", _builtin("critic_map", ("critic_map",)),
                summary="a critic's error over the workspace by action direction (paper Fig. 5)")
 KINDS.register("planning", _builtin("planning", ("planning",), check="planning:check", record="planning:record",
-                                    rolls_out=True),
+                                    rolls_out=True, trim="planning:trim"),
                summary="plan with every variant and roll each plan out (paper Fig. 4, Table I)")
 KINDS.register("plan_ranking", _builtin("plan_ranking", ("planning", "ranking"), check="planning:check",
                                         record="planning:record", rolls_out=True),

@@ -347,6 +347,10 @@ def record(run_dir: str | Path) -> int:
 
     run_dir = Path(run_dir)
     manifest = read_manifest(run_dir)
+    if manifest.get("paths_layouts") is not None:
+        raise ValueError(f"{run_dir}/manifest.json: paths_layouts: this copy keeps the paths of the first "
+                         f"{manifest['paths_layouts']} layouts only (bench-critic report --out); rewrite the recording "
+                         "in the run directory that made it")
     specs = json.loads((run_dir / "problem.json").read_text())["problems"]
     optional = {schema.name: read_table(run_dir / schema.name, schema) if (run_dir / f"{schema.name}.parquet").exists()
                 else None for schema in (HAND_POSES, TREE)}  # runs from before the recording's detail lack them
@@ -360,6 +364,12 @@ def report(run_dir: str | Path) -> str:
     from bench_critic.reports.planning import write_planning_report
 
     return write_planning_report(run_dir)
+
+
+def trim(run_dir: str | Path) -> None:
+    from bench_critic.reports.planning import keep_figure_paths
+
+    keep_figure_paths(run_dir)
 
 
 def check(sc: Scenario, dataset: Dataset) -> None:

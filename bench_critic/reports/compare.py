@@ -6,7 +6,8 @@ keys its runs: plans and solved plans, the rollout success rate (a plan's share 
 an unsolved plan 0, averaged over plans) with a percentile bootstrap over plans, the RMSE of the successful
 rollouts, the path length of the solved plans, the median time to the first solution, and the variant's paired
 difference from its run's STANDARD (BCa interval over plan pairs, sign-flip permutation p-value,
-``planning_stats.paired_comparison``). ``comparison.csv`` / ``.parquet`` hold the table, ``README.md`` the
+``planning_stats.paired_comparison``; for a family of layouts, the layout-clustered difference of its ``family`` table,
+``reports/family.py``, with its verdict). ``comparison.csv`` / ``.parquet`` hold the table, ``README.md`` the
 leaderboard: one table per (scenario, hand, profile), variants by success.
 """
 
@@ -26,11 +27,13 @@ from bench_critic.tracking.rundir import read_manifest
 from bench_critic.tracking.schemas import PLANS, ROLLOUTS
 from bench_critic.tracking.tables import read_table, write_table
 
+FAMILY = "family"  # a family run's verdict table (reports/planning.py writes it)
+
 PLANNING_KINDS = ("planning", "plan_ranking")
 KEYS = ["scenario", "hand", "planner", "variant", "cost", "critic", "profile", "commit"]
 COLUMNS = [*KEYS, "run", "plans", "solved", "rollouts", "success_pct", "success_ci_low", "success_ci_high",
            "rmse_mm", "path_length_mm", "median_time_to_first_s", "diff_pts", "diff_ci_low", "diff_ci_high",
-           "p_value"]
+           "p_value", "verdict", "layouts"]
 
 
 def _variant_keys(resolved: dict) -> dict[str, tuple[str, str]]:
@@ -58,6 +61,10 @@ def run_rows(run_dir: str | Path) -> list[dict]:
     rollouts = read_table(run_dir / ROLLOUTS.name, ROLLOUTS)
     rate = rollouts.assign(success=rollouts["success"].astype(bool)).groupby("plan_id")["success"].mean()
     paired = paired_comparison(plans, rollouts, seed=seed).set_index("variant")
+    family = run_dir / f"{FAMILY}.parquet"  # a family of layouts: its report's layout-clustered difference and verdict
+    clustered = read_table(run_dir / FAMILY).set_index("variant") if family.is_file() else None
+    if clustered is not None:
+        paired = clustered.rename(columns={"diff_pts": "success_diff_pts"})
     variants = _variant_keys(resolved)
     base = {"scenario": manifest["scenario"], "hand": resolved["hand"]["model"],
             # runs made before the planner registry held only the tree planner, recorded without its name
@@ -81,7 +88,9 @@ def run_rows(run_dir: str | Path) -> list[dict]:
                      "diff_pts": np.nan if d is None else float(d["success_diff_pts"]),
                      "diff_ci_low": np.nan if d is None else float(d["ci_low_pts"]),
                      "diff_ci_high": np.nan if d is None else float(d["ci_high_pts"]),
-                     "p_value": np.nan if d is None else float(d["p_value"])})
+                     "p_value": np.nan if d is None else float(d["p_value"]),
+                     "verdict": "" if d is None or clustered is None else str(d["verdict"]),
+                     "layouts": 0 if clustered is None else int(clustered["n_layouts"].max())})
     return rows
 
 
@@ -116,20 +125,24 @@ def leaderboard(table: pd.DataFrame, skipped: list[str], command: str) -> str:
              "manifests; the whole table is `comparison.csv`. Success: a plan's share of rollouts that reached the "
              "goal (an unsolved plan 0), mean over plans with a 95 % percentile bootstrap over plans; the "
              "difference from the run's STANDARD (or, in a run without it, its first variant) is paired by goal "
-             "and plan seed (95 % BCa interval over pairs, "
-             "two-sided sign-flip permutation p). RMSE over successful rollouts, path length over solved plans.",
-             ""]
+             "and plan seed (95 % BCa interval over pairs, two-sided sign-flip permutation p); in a family of "
+             "layouts (`planning.family`) the interval and p are the family report's, clustered by layout "
+             "(bootstrap over layouts, permutation of layouts' signs), with its "
+             "verdict (better, worse, equivalent within its margin by TOST, or undecided). RMSE over successful "
+             "rollouts, path length over solved plans.", ""]
     for (scenario, hand, profile), t in table.groupby(["scenario", "hand", "profile"], sort=True):
         t = t.sort_values("success_pct", ascending=False, kind="stable")
+        layouts = int(t["layouts"].max())
         lines += [f"## {scenario} ({hand} hand, {profile} profile, planner {t['planner'].iloc[0]}, commit "
-                  f"{', '.join(sorted(set(t['commit'])))})", "",
+                  f"{', '.join(sorted(set(t['commit'])))}{f', {layouts} layouts' if layouts else ''})", "",
                   "| variant | cost | critic | plans (solved) | success (%) [95 %] | "
                   f"minus {_baseline(t)} (points) [95 %] | p | RMSE (mm) | path length (mm) | median time to first "
                   "solution (s) |",
                   "|---|---|---|---|---|---|---|---|---|---|"]
         for r in t.to_dict("records"):
             diff = ("--" if not np.isfinite(r["diff_pts"]) else
-                    f"{fmt_number(r['diff_pts'])} {fmt_interval(r['diff_ci_low'], r['diff_ci_high'])}")
+                    f"{fmt_number(r['diff_pts'])} {fmt_interval(r['diff_ci_low'], r['diff_ci_high'])}"
+                    + (f", {r['verdict']}" if r["verdict"] else ""))
             lines.append(f"| {r['variant']} | {r['cost']} | {r['critic'] or '--'} | {r['plans']} ({r['solved']}) | "
                          f"{fmt_number(r['success_pct'])} {fmt_interval(r['success_ci_low'], r['success_ci_high'])} "
                          f"| {diff} | {_p(r['p_value'])} | "

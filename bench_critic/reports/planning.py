@@ -33,13 +33,16 @@ from bench_critic.reports.planning_stats import (
     plan_summary,
     rollout_correlation,
 )
-from bench_critic.tracking.atomic import atomic_write, atomic_write_text
-from bench_critic.tracking.rundir import read_manifest
+from bench_critic.tracking.atomic import atomic_write, atomic_write_json, atomic_write_text
+from bench_critic.tracking.rundir import MANIFEST, read_manifest
 from bench_critic.tracking.schemas import FAILURES, HAND_POSES, PATHS, PLANS, ROLLOUTS
-from bench_critic.tracking.tables import read_table
+from bench_critic.tracking.tables import read_table, write_table
 
 # A family run's plans figure draws the goals of its first layouts only (every layout is in the recording).
 FIGURE_LAYOUTS = 3
+# A family run's copy (``bench-critic report --out``) keeps the paths of those layouts only when all of them would
+# take more than this (the horseshoe family's 2.6 M rows are ~90 MB).
+PATHS_LIMIT_BYTES = 20 * 2**20
 
 # --- Table I ------------------------------------------------------------------------------------------------
 
@@ -131,6 +134,28 @@ def read_problems(run_dir: str | Path) -> dict[int, dict]:
     if not path.exists():
         return {}
     return {int(p["goal"]): p for p in json.loads(path.read_text())["problems"]}
+
+
+def keep_figure_paths(run_dir: str | Path) -> int | None:
+    """A family run's copy (``bench-critic report --out``, what ``results/`` commits): its ``paths`` table cut to the
+    plans of the layouts its plans figure draws (the first ``FIGURE_LAYOUTS``; the rest are the recording's only)
+    when the full table is larger than ``PATHS_LIMIT_BYTES`` (too large to commit), and its manifest's
+    ``paths_layouts`` saying so. Returns the rows kept; None (nothing changed) for a run of one layout per goal, one
+    whose paths are small enough, or one already cut."""
+    run_dir = Path(run_dir)
+    layouts = layouts_of(read_problems(run_dir))
+    manifest = read_manifest(run_dir)
+    stored = run_dir / f"{PATHS.name}.parquet"
+    if not layouts or manifest.get("paths_layouts") is not None or stored.stat().st_size <= PATHS_LIMIT_BYTES:
+        return None
+    plans = read_table(run_dir / "plans", PLANS)
+    shown = plans.loc[plans["goal"].map(lambda g: layouts.get(int(g), -1) < FIGURE_LAYOUTS), "plan_id"].astype(str)
+    paths = read_table(run_dir / "paths", PATHS)
+    kept = paths[paths["plan_id"].astype(str).isin(set(shown))].reset_index(drop=True)
+    write_table(kept, run_dir / "paths", csv=False)
+    (run_dir / "paths.csv").unlink(missing_ok=True)
+    atomic_write_json(run_dir / MANIFEST, {**manifest, "paths_layouts": FIGURE_LAYOUTS})
+    return len(kept)
 
 
 def _span(values) -> str:
@@ -278,7 +303,7 @@ def write_planning_report(run_dir: str | Path) -> str:
               "![plans](plans.png)", "", "![success rate](success.png)", "",
               "Anytime behaviour: share of plans solved, best cost relative to each plan's final best, and the best "
               "solution's path length over the search's wall time (median and interquartile band over plans):", "",
-              "![anytime](anytime.png)", "", *_time_lines(plans), *_replay_lines(run_dir),
+              "![anytime](anytime.png)", "", *_time_lines(plans), *_replay_lines(run_dir), *_copy_lines(manifest),
               "## What this does not show", "",
               *_caveats(summary, plans, rollouts, _executed(manifest, run_dir) == OPEN_LOOP), ""]
     return write_report(run_dir, lines)
@@ -305,6 +330,16 @@ def _time_lines(plans) -> list[str]:
         lines.append(f"| {variant} | {int((plans['variant'] == variant).sum())} | {fmt_number(r['cell_s'], 0)} | "
                      + " | ".join(share) + f" | {fmt_number(median, 1)} |")
     return [*lines, ""]
+
+
+def _copy_lines(manifest: dict) -> list[str]:
+    """What a family run's copy (``keep_figure_paths``) left behind."""
+    kept = manifest.get("paths_layouts")
+    if kept is None:
+        return []
+    return [f"This copy of the run (`bench-critic report --out`) keeps the planned and rolled-out paths of the first "
+            f"{kept} layouts only, those the plans figure draws, and no recording: the full `paths` table and the "
+            "recording are in the run directory that made it (rerun the scenario's command).", ""]
 
 
 def _replay_lines(run_dir: Path) -> list[str]:
