@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bench_critic.reports.sim_to_real import instrument_table, protocol_lines, sources_table, study_header
+from bench_critic.reports.sim_to_real import instrument_table, protocol_lines
+from bench_critic.reports.studies import sources_table, study_header
 from bench_critic.tracking.atomic import atomic_write_text, read_json_object
 
 

@@ -12,6 +12,7 @@ import pandas as pd
 from bench_critic.reports.common import fmt_interval, fmt_number
 from bench_critic.reports.intervals import paired_difference
 from bench_critic.reports.paper_anchor import arm_summary, compare_arms
+from bench_critic.reports.studies import study_header
 from bench_critic.tracking.atomic import atomic_write_text, read_json_object
 
 REPOSITORY = "https://github.com/andrewkimmel/beliefspaceplanning"
@@ -166,9 +167,7 @@ def report(df: pd.DataFrame, manifest: dict) -> str:
     iccs = [arm_summary(g["reached_pct"], seed=seed)["icc"] for _, g in df.groupby(["set", "arm"])]
     icc = f"{np.nanmin(iccs):.2f}-{np.nanmax(iccs):.2f}"
     lines = [
-        "# The paper's own numbers, re-analysed",
-        "",
-        f"Command: `{manifest['command']}`  ",
+        *study_header(manifest, "The paper's own numbers, re-analysed"),
         f"Source: {manifest.get('repository', REPOSITORY)} at commit `{commit}` (files and sha256 under `sources` "
         "in `manifest.json`, one row per plan in `anchor.csv`). Analysis: `bench_critic/reports/paper_anchor.py`, "
         f"bootstraps and Monte Carlo seeded with {seed}; this README rebuilds from those two files with "

@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from bench_critic.real.plan_scoring import OUTCOMES
+from bench_critic.reports.studies import sources_table, study_header
 from bench_critic.tracking.atomic import atomic_write_text, read_json_object
 
 TABLES = ("scores.csv", "ranking.csv", "clustered.csv")
@@ -60,15 +61,6 @@ def cross_check_sentence(check: dict) -> str:
     return (f"Counting frozen rollouts as the authors did, our complete and goal-reaching shares equal their "
             f"results files' (% not failed, % reached goal) for {check['same']} of {check['plans']} plans"
             + (f"; differ: {'; '.join(differ)}" if differ else "") + ".")
-
-
-def _header(m: dict) -> list[str]:
-    git, host = m.get("git") or {}, m.get("host") or {}
-    seconds = f", {m['wall_s']:.0f} s" if m.get("wall_s") is not None else ""
-    return ["# Critics on real plan rollouts (issue 24, item 5)", "",
-            f"Made at commit `{git.get('commit')}`{' (with uncommitted changes)' if git.get('dirty') else ''} on "
-            f"{host.get('cpu')} ({host.get('cores')} cores, {(m.get('packages') or {}).get('python')}){seconds}, "
-            "with", "", f"```bash\n{m['command']}\n```", ""]
 
 
 def _setup(m: dict, table: pd.DataFrame) -> list[str]:
@@ -188,9 +180,7 @@ def _limits(m: dict, table: pd.DataFrame, ranking: pd.DataFrame) -> list[str]:
 
 
 def _sources(m: dict) -> list[str]:
-    lines = ["## Sources", "", "| repository | path | commit | bytes | sha256 |", "|---|---|---|---|---|"]
-    lines += [f"| {s['repository']} | `{s['path']}` | `{s['commit'][:12]}` | {s['bytes']:,} | `{s['sha256']}` |"
-              for s in m["sources"]]
+    lines = ["## Sources", "", *sources_table(m["sources"])]
     keys = m.get("keys") or {}
     return lines + ["", f"The recordings' import: `{m['cache_dir']}/recorded/{m['recorded']}` (data key "
                     f"`{keys.get('data')}`, model key `{keys.get('model')}`; docs/real_t42.md lists its source "
@@ -201,7 +191,7 @@ def _sources(m: dict) -> list[str]:
 
 def report(manifest: dict, table: pd.DataFrame, ranking: pd.DataFrame, clustered: pd.DataFrame) -> str:
     """The README's text from the manifest and the three tables (as read from their CSV files)."""
-    lines = [*_header(manifest),
+    lines = [*study_header(manifest, "Critics on real plan rollouts (issue 24, item 5)"), "",
              "The authors' ISRR plans, each rolled out ten times open loop on the real hand, scored before execution "
              "by each of our critics and ranked against what their rollouts did. Model and critics are trained on the "
              "imported cyl35 recordings, not on these rollouts.", "",

@@ -23,6 +23,7 @@ import pandas as pd
 from bench_critic.real.instrument import at_path
 from bench_critic.reports.common import fmt_number
 from bench_critic.reports.intervals import bootstrap_mean_ci
+from bench_critic.reports.studies import sources_table, study_header
 from bench_critic.tracking.atomic import atomic_write, atomic_write_text, read_json_object
 
 STEP_BINS_PER_DECADE, STEP_RANGE_MM = 40, (1e-4, 1e2)  # step_lengths.csv's bins; lengths clipped into the range
@@ -50,33 +51,6 @@ def spread_grid() -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- shared by the studies' reports
-
-
-def wall_time(seconds: float | None) -> str:
-    """``seconds`` as the header shows a wall time."""
-    if seconds is None:
-        return "not recorded"
-    return f"{seconds:.0f} s" if seconds < 120 else f"{seconds / 60:.1f} min"
-
-
-def study_header(manifest: dict, title: str) -> list[str]:
-    """Title, command, code (commit), machine and wall time of a script-made study's README, from its manifest."""
-    g, h = manifest.get("git", {}), manifest.get("host", {})
-    commit = g.get("commit") or "unknown (not a git checkout)"
-    return [
-        f"# {title}",
-        "",
-        f"Command (repository root): `{manifest['command']}`  ",
-        f"Code: bench-critic at `{commit}`{' (uncommitted changes in the tree)' if g.get('dirty') else ''}; "
-        f"machine: {h.get('cpu')}, {h.get('cores')} cores, {h.get('os')}; wall time {wall_time(manifest.get('wall_s'))}"
-        f" (finished {manifest.get('finished_utc')}).  ",
-    ]
-
-
-def sources_table(sources: list[dict]) -> list[str]:
-    """The manifest's ``sources`` (read in place, never copied) as a markdown table."""
-    return ["| repository | path | commit | sha256 |", "| --- | --- | --- | --- |",
-            *(f"| {s['repository']} | `{s['path']}` | `{str(s['commit'])[:12]}` | `{s['sha256']}` |" for s in sources)]
 
 
 def instrument_table(inst: pd.DataFrame, systems: list[str]) -> list[str]:

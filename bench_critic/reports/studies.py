@@ -44,6 +44,40 @@ STUDIES.register("paper_anchor", _builtin("paper_anchor_report", "scripts/paper_
                  summary="the paper's own per-plan results re-analysed (issue 23)")
 
 
+# --- what every study README shows ------------------------------------------------------------------------
+
+
+def wall_time(seconds: float | None) -> str:
+    """``seconds`` as the header shows a wall time."""
+    if seconds is None:
+        return "not recorded"
+    return f"{seconds:.0f} s" if seconds < 120 else f"{seconds / 60:.1f} min"
+
+
+def study_header(manifest: dict, title: str) -> list[str]:
+    """Title, command, code (commit), machine and wall time of a script-made study's README, from its manifest."""
+    g, h = manifest.get("git", {}), manifest.get("host", {})
+    commit = g.get("commit") or "unknown (not a git checkout)"
+    return [
+        f"# {title}",
+        "",
+        f"Command (repository root): `{manifest['command']}`  ",
+        f"Code: bench-critic at `{commit}`{' (uncommitted changes in the tree)' if g.get('dirty') else ''}; "
+        f"machine: {h.get('cpu')}, {h.get('cores')} cores, {h.get('os')}; wall time {wall_time(manifest.get('wall_s'))}"
+        f" (finished {manifest.get('finished_utc')}).  ",
+    ]
+
+
+def sources_table(sources: list[dict]) -> list[str]:
+    """The manifest's ``sources`` (read in place, never copied) as a markdown table, with their sizes where every
+    source records one."""
+    sized = bool(sources) and all("bytes" in s for s in sources)
+    return ["| repository | path | commit | " + ("bytes | " if sized else "") + "sha256 |",
+            "| --- | --- | --- | " + ("--- | " if sized else "") + "--- |",
+            *(f"| {s['repository']} | `{s['path']}` | `{str(s['commit'])[:12]}` | "
+              + (f"{s['bytes']:,} | " if sized else "") + f"`{s['sha256']}` |" for s in sources)]
+
+
 def write_study_manifest(out: str | Path, study: str, command: str, sources: list[dict] | None = None,
                          started: float | None = None, **fields) -> dict:
     """Write ``out/manifest.json`` for a script-made study (complete: write it after its tables) and return it.
