@@ -231,9 +231,15 @@ def _caveats(summary: pd.DataFrame, plans: pd.DataFrame, rollouts: pd.DataFrame,
 OPEN_LOOP = "rolled out open loop"
 
 
+def _planning(manifest: dict, section: str) -> dict:
+    """The manifest's resolved ``planning.<section>`` ({} where the run's resolved form has none: a default left
+    out, or a run from before the section existed)."""
+    return (((manifest.get("resolved") or {}).get("planning") or {}).get(section) or {})
+
+
 def _executed(manifest: dict, run_dir: Path) -> str:
     """How the run executed its plans (``planning.execution``): open loop, or with its replans counted."""
-    execution = (((manifest.get("resolved") or {}).get("planning") or {}).get("execution") or {})
+    execution = _planning(manifest, "execution")
     if execution.get("name", "open_loop") == "open_loop" or not (run_dir / "replans.parquet").is_file():
         return OPEN_LOOP
     replans = read_table(run_dir / "replans")
@@ -267,13 +273,13 @@ def write_planning_report(run_dir: str | Path) -> str:
               for r in plans.itertuples(index=False)}
     save_fig(anytime_figure(plans, traces), run_dir / "anytime.png")
 
+    executed = _executed(manifest, run_dir)
     lines = report_header(manifest, "Planning with competency-aware cost", run_dir)
     paired = paired_comparison(plans, rollouts, seed=int(manifest.get("seed", 0)))
     write_report_table(paired, run_dir / "paired", PAIRED_HEADERS, PAIRED_FORMATS)
     family_lines = []
     if layouts:
-        margin = (((manifest.get("resolved") or {}).get("planning") or {}).get("family") or {}).get("margin_pts",
-                                                                                                   MARGIN_PTS)
+        margin = _planning(manifest, "family").get("margin_pts", MARGIN_PTS)
         family = family_comparison(plans, rollouts, layouts, margin=float(margin), seed=int(manifest.get("seed", 0)))
         per_layout = layout_differences(plans, rollouts, layouts, seed=int(manifest.get("seed", 0)))
         write_report_table(family, run_dir / "family")
@@ -281,7 +287,7 @@ def write_planning_report(run_dir: str | Path) -> str:
         family_lines = family_markdown(family, per_layout)
     lines += [f"{len(plans)} plans ({int((plans['status'] == 'solved').sum())} solved) over "
               f"{summary['goal'].nunique()} goals and {summary['variant'].nunique()} variants; "
-              f"{rollouts['plan_id'].nunique()} plans were {_executed(manifest, run_dir)} on the simulated hand "
+              f"{rollouts['plan_id'].nunique()} plans were {executed} on the simulated hand "
               f"({len(rollouts)} rollouts). Table I layout: "
               "planned path length (mean over solved plans), rollout success rate and the RMSE between the "
               "rollouts' and the plan's object positions (mean over successful rollouts; NA where none "
@@ -305,7 +311,7 @@ def write_planning_report(run_dir: str | Path) -> str:
               "solution's path length over the search's wall time (median and interquartile band over plans):", "",
               "![anytime](anytime.png)", "", *_time_lines(plans), *_replay_lines(run_dir), *_copy_lines(manifest),
               "## What this does not show", "",
-              *_caveats(summary, plans, rollouts, _executed(manifest, run_dir) == OPEN_LOOP), ""]
+              *_caveats(summary, plans, rollouts, executed == OPEN_LOOP), ""]
     return write_report(run_dir, lines)
 
 
