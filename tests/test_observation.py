@@ -246,4 +246,4 @@ def test_the_study_rebuilds_byte_identically_from_its_tables_alone(tmp_path):
     views = pd.read_csv(out / "imported_view.csv")
     assert list(views["transitions"])[0] == len(real.table)
     assert f"| {views['system'][1]} | {views['transitions'][1]:,} | {views['step_mm_median'][1]:.3f} [" in readme
-    assert f"| avishais/t42_autonomous_system | `rollout_t42/x.pkl` | `cccccccccccc` | `{'ef' * 32}` |" in readme
+    assert f"| avishais/t42_autonomous_system | `rollout_t42/x.pkl` | `cccccccccccc` | 7 | `{'ef' * 32}` |" in readme

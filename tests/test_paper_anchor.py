@@ -229,4 +229,4 @@ def test_report_rebuilds_the_paper_anchor_study_byte_identically_from_its_tables
     assert "`set14c_7/merged.txt` DOES NOT hold exactly the 7 CRITIC and H-CRITIC plans" in text
     assert "its other run reached 70 %." in text
     assert "1 plan(s) here (`naive_withCriticCost_withCriticSeq_goal3_run0_plan` 40 / 50)" in text
-    assert "Command: `python scripts/paper_anchor.py --out x`" in text
+    assert "Command (repository root): `python scripts/paper_anchor.py --out x`" in text
