@@ -30,12 +30,15 @@ classifier and the critic are shared by B nodes: that is where the time of small
 budget counts node expansions (B per round), so budgets stay comparable across B; B = 1 is the one-node
 planner, draw for draw.
 
-Same problem, dynamics, cost, settings and seed -> the same plan (without a wall-clock limit).
+Same problem, dynamics, cost, settings and seed -> the same plan (without a wall-clock limit). ``solve`` drives
+``search``, a generator of the batched calls a search makes (model rollouts, position checks, classifier, critic
+and cost calls); planning/lockstep.py drives many searches at once and merges their calls, plans unchanged.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Generator
 from dataclasses import dataclass, field
 from typing import Annotated, Literal
 
@@ -47,7 +50,20 @@ from bench_critic.plan_names import NO_SOLUTION, SOLVED
 from bench_critic.planning.costs import path_length_mm
 from bench_critic.planning.interfaces import PLANNERS, Branch, Cost, PlannerConfig
 from bench_critic.planning.problem import Problem
-from bench_critic.planning.tree_batch import Candidates, ClearanceScreen, NearIndex, Tree, rank_candidates
+from bench_critic.planning.tree_batch import (
+    EDGE,
+    INFLATION,
+    POSITIONS,
+    PROB,
+    ROLLOUT,
+    SYNC,
+    Call,
+    Candidates,
+    ClearanceScreen,
+    NearIndex,
+    Tree,
+    rank_candidates,
+)
 
 
 class TreePlannerConfig(PlannerConfig):
@@ -182,10 +198,13 @@ class Planner:
         self._metric_weight = w
         self._queries_critic = int(cost.queries_per_edge)
         self._screen = ClearanceScreen(problem.obstacles)
+        # Workspace.sample's cell centres, found once (it finds them per call: a scan of the grid per round).
+        self._centres = problem.workspace.cell_centres()
 
     # ------------------------------------------------------------------ helpers
     def _goal_gap(self, xy) -> np.ndarray:
-        return np.maximum(self.problem.goal_distance(xy) - self.problem.goal_radius, 0.0)
+        d = np.asarray(xy, dtype=float) - self.problem.goal_center  # problem.goal_distance's norm, without its overhead
+        return np.maximum(np.sqrt((d * d).sum(axis=-1)) - self.problem.goal_radius, 0.0)
 
     def _valid_positions(self, xy: np.ndarray) -> np.ndarray:
         """``problem.valid_positions(xy)`` for (N, 2) positions: in the workspace and keeping the clearance from
@@ -194,16 +213,15 @@ class Planner:
         ok[ok] = self._screen.at_least(xy[ok], self.problem.clearance_mm)
         return ok
 
-    def _propagate(self, starts: np.ndarray, actions: np.ndarray, steps: int, stats: PlanStats) -> np.ndarray:
+    def _propagate(self, starts: np.ndarray, actions: np.ndarray, steps: int, stats: PlanStats):
         """Each action held for ``steps`` steps from its start state, in one batched rollout: (K, steps + 1, D)."""
-        held = np.repeat(actions[:, None, :], steps, axis=1)
         stats.model_calls += steps
         stats.model_transitions += len(actions) * steps
-        return self.dynamics.rollout(starts, held)
+        return (yield Call(ROLLOUT, self.dynamics, (starts, actions, steps)))
 
-    def _candidates(self, tree: Tree, nodes: list[int], rng: np.random.Generator,
-                    stats: PlanStats) -> dict[int, Candidates]:
-        """New candidates for each of ``nodes``: all drawn, propagated and checked together."""
+    def _candidates(self, tree: Tree, nodes: list[int], rng: np.random.Generator, stats: PlanStats):
+        """New candidates for each of ``nodes`` (a dict node -> Candidates): all drawn, propagated and checked
+        together (a generator of the search's calls, see ``search``)."""
         cfg = self.config
         k, n = cfg.candidates, cfg.candidates * len(nodes)
         actions = rng.uniform(-1.0, 1.0, size=(n, 2))
@@ -211,21 +229,21 @@ class Planner:
         owner = np.repeat(np.asarray(nodes, dtype=np.int64), k)  # each candidate's node
         starts = tree.state[owner]
         if cfg.batch:
-            traj = self._propagate(starts, actions, int(durations.max()), stats)
+            traj = yield from self._propagate(starts, actions, int(durations.max()), stats)
         else:  # one candidate at a time, each for its own duration, padded to the longest
             traj = np.zeros((n, int(durations.max()) + 1, self.dim))
             for i in range(n):
-                one = self._propagate(starts[i:i + 1], actions[i:i + 1], int(durations[i]), stats)[0]
+                one = (yield from self._propagate(starts[i:i + 1], actions[i:i + 1], int(durations[i]), stats))[0]
                 traj[i, :len(one)] = one
                 traj[i, len(one):] = one[-1]
         stats.candidates += n
         steps = np.arange(1, traj.shape[1])
         within = steps[None, :] <= durations[:, None]  # (K, d_max): the steps each candidate takes
         ok = ~within  # only the steps a candidate takes are checked
-        ok[within] = self._valid_positions(traj[:, 1:, :2][within])
+        ok[within] = yield Call(POSITIONS, self._valid_positions, (traj[:, 1:, :2][within],), id(self.problem))
         if self.classifier is not None:
             d = traj.shape[1] - 1
-            prob = self.classifier.prob(traj[:, :-1].reshape(n * d, -1), np.repeat(actions, d, axis=0))
+            prob = yield Call(PROB, self.classifier, (traj[:, :-1].reshape(n * d, -1), np.repeat(actions, d, axis=0)))
             stats.classifier_calls += 1
             ok &= (prob.reshape(n, d) < self.problem.failure_threshold) | ~within
         valid = ok.all(axis=1)
@@ -236,7 +254,7 @@ class Planner:
         if self.problem.obstacles and valid.any():  # a risk-aware cost widens the obstacles by its critic's error
             ask = np.repeat(valid.reshape(-1, k).any(axis=1), k)  # the candidates of nodes with a valid one
             hist = tree.history[owner[ask]] if tree.history is not None else None
-            margin = self.cost.inflation(starts[ask], actions[ask], durations[ask], hist)
+            margin = yield Call(INFLATION, self.cost, (starts[ask], actions[ask], durations[ask], hist))
             if margin is not None:
                 stats.critic_calls += 1
                 stats.critic_queries += int(ask.sum())
@@ -259,8 +277,9 @@ class Planner:
             r = p.goal_radius * np.sqrt(rng.random(ng))
             a = rng.uniform(0.0, 2 * np.pi, ng)
             out[goal, :2] = p.goal_center + r[:, None] * np.stack([np.cos(a), np.sin(a)], axis=1)
-        if ng < m:
-            out[~goal, :2] = p.workspace.sample(rng, m - ng)
+        if ng < m:  # Workspace.sample, draw for draw, on the centres found once
+            pick = self._centres[rng.integers(len(self._centres), size=m - ng)]
+            out[~goal, :2] = pick + (rng.random((m - ng, 2)) - 0.5) * p.workspace.cell_mm
         if self.dim > 2:
             lo, hi = p.load_range
             out[:, 2:] = rng.uniform(lo, hi, size=(m, self.dim - 2))
@@ -291,6 +310,20 @@ class Planner:
     def solve(self, seed: int | np.random.SeedSequence, iterations: int | None = None,
               time_limit_s: float | None = None) -> Plan:
         """The best plan within ``iterations`` node expansions (``nodes_per_iteration`` per round)."""
+        calls = self.search(seed, iterations, time_limit_s)
+        try:
+            call = next(calls)
+            while True:  # a lone search makes each call as it asks for it
+                call = calls.send(call.run())
+        except StopIteration as stop:
+            return stop.value
+
+    def search(self, seed: int | np.random.SeedSequence, iterations: int | None = None,
+               time_limit_s: float | None = None) -> Generator[Call, object, Plan]:
+        """``solve`` as a generator: it yields each batched call it needs (tree_batch.Call: a model rollout, a
+        classifier, critic or cost call, and a ``SYNC`` at the end of every round), is sent back the call's
+        result and returns the plan. ``solve`` makes each call at once; planning/lockstep.py gathers the calls of
+        many searches into one."""
         cfg = self.config
         iterations = iterations or cfg.iterations
         time_limit_s = time_limit_s if time_limit_s is not None else cfg.time_limit_s
@@ -320,25 +353,28 @@ class Planner:
                 break  # every node retired: the search space is exhausted under the bound
             need = list(dict.fromkeys(n for n in nodes if n not in cands or not cands[n].order))
             if need:
-                cands.update(self._candidates(tree, need, rng, stats))
+                cands.update((yield from self._candidates(tree, need, rng, stats)))
             picks = [(slot, node, cands[node].order.pop()) for slot, node in enumerate(nodes) if cands[node].order]
             if picks:
-                self._extend(tree, index, cands, picks, done, search, stats, t0)
+                yield from self._extend(tree, index, cands, picks, done, search, stats, t0)
             done += b
+            yield Call(SYNC, None, ())
         stats.nodes = tree.n
         stats.plan_time_s = time.perf_counter() - t0
         return self._extract(tree, search.best_node, stats)
 
     def _extend(self, tree: Tree, index: NearIndex, cands: dict[int, Candidates], picks: list[tuple[int, int, int]],
-                done: int, search: _Search, stats: PlanStats, t0: float) -> None:
-        """Cost the picked (slot, node, candidate) edges in one call and add them slot by slot."""
+                done: int, search: _Search, stats: PlanStats, t0: float):
+        """Cost the picked (slot, node, candidate) edges in one call and add them slot by slot (a generator of
+        that call)."""
         n_h = self.cost.n_history
         parents = np.array([node for _, node, _ in picks], dtype=np.int64)
         actions = np.stack([cands[node].actions[k] for _, node, k in picks])
         durations = np.array([int(cands[node].durations[k]) for _, node, k in picks])
         edge_states = [cands[node].states[k, :dur + 1] for (_, node, k), dur in zip(picks, durations, strict=True)]
-        edges = np.asarray(self.cost.edge(tree.state[parents], actions, durations,
-                                          tree.history[parents] if n_h else None, edge_states), dtype=float)
+        edges = np.asarray((yield Call(EDGE, self.cost, (tree.state[parents], actions, durations,
+                                                          tree.history[parents] if n_h else None, edge_states))),
+                           dtype=float)
         stats.critic_calls += self._queries_critic
         stats.critic_queries += self._queries_critic * len(picks)
         lengths = np.array([path_length_mm(states) for states in edge_states])

@@ -1,11 +1,11 @@
 """The tree planner's storage and checks: growable node arrays, the nearness index over them, the candidates
-drawn per node and a screened obstacle-clearance test -- each laid out so a round of batched expansion
-(planning/planner.py) reads and writes them for many nodes at once."""
+drawn per node, a screened obstacle-clearance test and the batched calls a search makes -- each laid out so a
+round of batched expansion (planning/planner.py) reads and writes them for many nodes at once."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -16,6 +16,46 @@ if TYPE_CHECKING:  # imported by the first search: describing the planners (the 
 
 # What the screen's bound gives away to rounding (mm): far above the error of distances of a few hundred mm.
 _SCREEN_SLACK_MM = 1e-6
+
+
+# The kinds of call a search asks for (in the order a round asks for them).
+ROLLOUT, POSITIONS, PROB, INFLATION, EDGE, SYNC = "rollout", "positions", "prob", "inflation", "edge", "sync"
+
+
+@dataclass
+class Call:
+    """A batched call a search (``Planner.search``) asks for: ``kind``, the object that answers it and its
+    arguments, one row per candidate or edge. ``run`` makes it as a lone search does:
+
+    - ``ROLLOUT``: ``dynamics.rollout(starts, actions held for steps)`` of (starts (K, D), actions (K, 2), steps);
+    - ``POSITIONS``: ``check(xy)``, whether each position is valid (the target: the planner's check, ``group``
+      its problem: the checks of searches on one problem give the same answers);
+    - ``PROB``: ``classifier.prob(states, actions)``;
+    - ``INFLATION``, ``EDGE``: the cost's ``inflation`` / ``edge`` of (states, actions, durations, histories[,
+      trajectories]);
+    - ``SYNC``: nothing (the end of a round: where searches in lockstep wait for each other).
+    """
+
+    kind: str
+    target: Any
+    args: tuple
+    group: Any = None  # calls of a kind with equal groups may be answered together (None: the same target)
+
+    @property
+    def key(self) -> tuple:
+        return self.kind, id(self.target) if self.group is None else self.group
+
+    def run(self) -> Any:
+        return _RUN[self.kind](self.target, *self.args)
+
+
+def _rollout(dynamics, starts: np.ndarray, actions: np.ndarray, steps: int) -> np.ndarray:
+    return dynamics.rollout(starts, np.repeat(actions[:, None, :], steps, axis=1))
+
+
+_RUN = {ROLLOUT: _rollout, POSITIONS: lambda check, xy: check(xy), PROB: lambda classifier, *a: classifier.prob(*a),
+        INFLATION: lambda cost, *a: cost.inflation(*a), EDGE: lambda cost, *a: cost.edge(*a),
+        SYNC: lambda _, *a: None}
 
 
 class Tree:
