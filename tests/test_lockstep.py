@@ -207,6 +207,33 @@ def test_small_network_calls_run_alone_and_other_critics_per_search(parts):
     assert stats.solo_calls["rollout"] > 0 and stats.solo_calls["edge"] > 0
 
 
+def test_a_model_whose_rows_depend_on_the_batch_is_refused_and_the_plans_stay_the_lone_ones(parts):
+    """Another machine's kernels may round a row by what else is in its call: lockstep's check of its first merged
+    calls finds it and answers that model per search from then on, so the plans are still exactly the lone ones."""
+
+    class BatchDependent:  # the real model, its rows nudged by the batch size (as a blocked kernel might round them)
+        def __init__(self, inner):
+            self.inner = inner
+
+        def __getattr__(self, name):
+            return getattr(self.inner, name)
+
+        def rollout(self, starts, actions):
+            out = self.inner.rollout(starts, actions)
+            out[:, 1:, :2] += 1e-9 * (len(starts) % 7)
+            return out
+
+    model, classifier, _, problem = parts
+    cost = make_cost("path_length")
+    p = Planner(problem, BatchDependent(model), cost, TreePlannerConfig(iterations=200), classifier)
+    stats = LockstepStats()
+    together = plan_lockstep(p, [0, 1, 2, 3], stats=stats)
+    assert all(same_plan(t, p.solve(s)) for t, s in zip(together, [0, 1, 2, 3], strict=True))
+    if NETWORKS_MERGE:  # merging was tried, found wrong and given up
+        assert any(kind == "rollout" for kind, _ in stats.refused) and stats.checks > 0
+        assert stats.solo_calls["rollout"] > stats.merged_calls["rollout"]
+
+
 def test_one_planner_per_seed_is_required(parts):
     with pytest.raises(ValueError, match="one planner per seed"):
         plan_lockstep([planner(parts, "STANDARD")] * 2, [0, 1, 2])

@@ -32,6 +32,11 @@ bit for bit; tests/test_lockstep.py), because every call it merges answers each 
   neighbour search and a float64 GP solve batched per query. Costs without a critic (path length) are numpy per
   row. Calls of costs on any other critic (e.g. MC-DROPOUT, whose masks depend on the batch) are made per search.
 
+These facts are about this machine's kernels, so they are also checked where the searches run: the first
+:data:`VERIFIED_CALLS` merged calls of each kind and target are made per search as well and compared bit for bit,
+and a target whose merged answers differ (say, MKL dispatching other kernels on another vendor's CPU whose torch
+still reports AVX-512) is answered per search from then on (``LockstepStats.refused``): slower, never another plan.
+
 What a merged round cannot share: each tree's selection, candidate checks and edge bookkeeping stay Python per
 tree and per node. A wall-clock limit (``time_limit_s``) makes a search's plan depend on the others' speed.
 """
@@ -74,6 +79,11 @@ class LockstepStats:
     model_transitions: int = 0  # rows x steps of every rollout made
     model_steps: int = 0  # batched network steps made
     wall_s: float = 0.0
+    # The first VERIFIED_CALLS merged calls of each (kind, target) are also made per search and compared: a target
+    # whose merged answers differ in any bit (another machine's kernels) is answered per search from then on.
+    verified: dict[tuple, int] = field(default_factory=dict)
+    refused: set[tuple] = field(default_factory=set)
+    checks: int = 0  # calls made per search to check a merged one (not in solo_calls or model_transitions)
 
     def count(self, kind: str, merged: bool, rows: int) -> None:
         book = self.merged_calls if merged else self.solo_calls
@@ -157,6 +167,41 @@ def _merged(calls: list[Call], stats: LockstepStats) -> list:
     return _split(np.asarray(out), sizes)
 
 
+VERIFIED_CALLS = 3
+
+
+def _same(a, b) -> bool:
+    if a is None or b is None:
+        return a is None and b is None
+    a, b = np.asarray(a), np.asarray(b)
+    return a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b, equal_nan=True)
+
+
+def _verified(key: tuple, calls: list[Call], stats: LockstepStats) -> list:
+    """The answers of mergeable ``calls`` of one ``key``: merged, unless the target's first merged answers were not
+    the per-search ones bit for bit (checked for its first VERIFIED_CALLS merges), then per search."""
+    if key in stats.refused:
+        return [_solo(c, stats) for c in calls]
+    merged = _merged(calls, stats)
+    if stats.verified.get(key, 0) >= VERIFIED_CALLS:
+        return merged
+    stats.checks += len(calls)
+    alone = [c.run() for c in calls]
+    if all(_same(a, b) for a, b in zip(merged, alone, strict=True)):
+        stats.verified[key] = stats.verified.get(key, 0) + 1
+    else:
+        stats.refused.add(key)
+    return alone
+
+
+def _solo(call: Call, stats: LockstepStats):
+    stats.count(call.kind, False, len(call.args[0]))
+    if call.kind == ROLLOUT:
+        stats.model_transitions += len(call.args[0]) * call.args[2]
+        stats.model_steps += call.args[2]
+    return call.run()
+
+
 def answer_calls(calls: list[Call], stats: LockstepStats) -> list:
     """The answers of ``calls`` (all of one kind), in order: merged per target where their rows allow it."""
     out: list = [None] * len(calls)
@@ -167,13 +212,9 @@ def answer_calls(calls: list[Call], stats: LockstepStats) -> list:
         if merges_rows(call):
             groups.setdefault(call.key, []).append(i)
         else:
-            stats.count(call.kind, False, len(call.args[0]))
-            if call.kind == ROLLOUT:
-                stats.model_transitions += len(call.args[0]) * call.args[2]
-                stats.model_steps += call.args[2]
-            out[i] = call.run()
-    for members in groups.values():
-        for i, value in zip(members, _merged([calls[i] for i in members], stats), strict=True):
+            out[i] = _solo(call, stats)
+    for key, members in groups.items():
+        for i, value in zip(members, _verified(key, [calls[i] for i in members], stats), strict=True):
             out[i] = value
     return out
 
