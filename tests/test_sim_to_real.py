@@ -358,7 +358,8 @@ def test_the_study_rebuilds_byte_identically_from_its_tables_alone(tmp_path):
     assert ("for 1 of 2 plans; differ: robust_goal1.0_2.0_n8 (ours 50 %, theirs 60 %)" in readme
             and "(results/naive.txt, results/robust.txt)" in readme)
     assert "`hand_control/plans/ISRR_submission/other_plan/ (a folder)`" in readme
-    assert f"| avishais/t42_autonomous_system | `hand_control/x_plan.pkl` | `cccccccccccc` | 3 | `{'ab' * 32}` |" in readme
+    source = f"| avishais/t42_autonomous_system | `hand_control/x_plan.pkl` | `cccccccccccc` | 3 | `{'ab' * 32}` |"
+    assert source in readme
     spread = pd.read_csv(out / "spread.csv")
     assert list(spread["group"]) == ["real T42 (ISRR) naive", "real T42 (ISRR) robust", "ours (padded, horseshoe)"]
     assert ("| planned path (mm) | " + " | ".join(f"{v:.1f} ({1})" for v in spread["planned_path_mm"])
