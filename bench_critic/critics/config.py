@@ -6,7 +6,8 @@ from typing import Annotated, Literal
 
 from pydantic import Field, SerializeAsAny, field_validator, model_validator
 
-from bench_critic.config_base import MAX_COUNT, PositiveInt, Strict
+from bench_critic.config_base import MAX_COUNT, FieldError, PositiveInt, Strict
+from bench_critic.critics.options import LocalGPOptions
 from bench_critic.critics.registry import CRITICS, CriticOptions
 
 # The critics themselves are registered in bench_critic/critics/registry.py (CRITICS).
@@ -54,4 +55,9 @@ class CriticsConfig(Strict):
     def _ordered(self) -> CriticsConfig:
         if self.n_range[0] > self.n_range[1]:
             raise ValueError(f"n_range must be (low, high) with low <= high, got {self.n_range}")
+        for name, o in self.options.items():
+            # An HNSW search keeps ef_search candidates and returns K of them (faiss would widen it silently).
+            if isinstance(o, LocalGPOptions) and o.neighbour_index == "hnsw" and o.hnsw.ef_search < self.k:
+                raise FieldError(f"options.{name}.hnsw.ef_search", f"must be at least k ({self.k}) (the neighbours "
+                                                                   f"it returns), got {o.hnsw.ef_search}")
         return self

@@ -28,7 +28,7 @@ from bench_critic.critics.gp_model import (
     fixed_model,
 )
 from bench_critic.critics.neighbours import NearestNeighbours, NeighbourIndex
-from bench_critic.critics.options import LocalGPOptions, RepairedOptions
+from bench_critic.critics.options import HNSWOptions, LocalGPOptions, RepairedOptions
 from bench_critic.standardize import Standardizer
 
 Metric = Literal["standardized", "kernel"]
@@ -51,7 +51,8 @@ class LocalGP:
     """
 
     def __init__(self, x_train: np.ndarray, e_train: np.ndarray, k: int, hyper: GPHyper, scaler: Standardizer,
-                 neighbour_index: NeighbourIndex = "auto", metric: Metric = "standardized"):
+                 neighbour_index: NeighbourIndex = "auto", metric: Metric = "standardized",
+                 hnsw: HNSWOptions | None = None, seed: int = 0):
         """Index the training data.
 
         Args:
@@ -61,10 +62,13 @@ class LocalGP:
             hyper: Global GP hyperparameters (for inputs normalized by ``scaler``).
             scaler: Input normalization, shared by the neighbour search and the kernel.
             neighbour_index: ``"kdtree"`` (scipy cKDTree), ``"brute"`` (chunked torch matmul + topk), or
-                ``"auto"``: the k-d tree when D <= KDTREE_MAX_DIM, brute force otherwise.
+                ``"auto"``: the k-d tree when D <= KDTREE_MAX_DIM, brute force otherwise -- all exact; or
+                ``"hnsw"``: approximate (faiss's HNSW graph, the ``ann`` extra; critics/neighbours.py).
             metric: where the neighbours are nearest: ``"standardized"`` inputs (the paper's Euclidean
                 distance), or ``"kernel"``: the standardized inputs divided by the fitted lengthscales -- the
                 K points the kernel itself weighs most.
+            hnsw: The HNSW graph's settings (``"hnsw"`` only; its defaults when None).
+            seed: The HNSW graph's level draws (``"hnsw"`` only).
         """
         x = as_matrix(x_train, "x_train")
         e = as_targets(e_train, len(x))
@@ -82,7 +86,8 @@ class LocalGP:
         # The kernel only ever sees x / lengthscale: divide once here instead of per query.
         self._ls = torch.from_numpy(hyper.lengthscales.copy())
         self._xs = self._xn / self._ls
-        self.index = NearestNeighbours(self._xn if metric == "standardized" else self._xs, k, neighbour_index)
+        self.index = NearestNeighbours(self._xn if metric == "standardized" else self._xs, k, neighbour_index,
+                                       hnsw=hnsw, seed=seed)
         self._e = torch.from_numpy(e)
 
     @property
@@ -112,7 +117,7 @@ class LocalGP:
 
     @property
     def neighbour_index(self) -> str:
-        """``"kdtree"`` or ``"brute"``: the search this GP's dimension got."""
+        """``"kdtree"``, ``"brute"`` or ``"hnsw"``: the search this GP got (``"auto"`` resolved by dimension)."""
         return self.index.index
 
     @property
@@ -212,7 +217,9 @@ def build_local(ctx: CriticContext, with_history: bool, options: LocalGPOptions)
     blocks = [state_block, x.shape[1] - state_block] if with_history else [x.shape[1]]
     init = blockwise_lengthscales(blocks) if options.init == "blockwise" else None
     hyper = fit_hyperparameters(x, e, ctx.config.hyper_subsample, ctx.seed, scaler=scaler, init_lengthscales=init)
-    return GPCritic(LocalGP(x, e, ctx.config.k, hyper, scaler, metric=options.neighbours), with_history, target)
+    gp = LocalGP(x, e, ctx.config.k, hyper, scaler, metric=options.neighbours, neighbour_index=options.neighbour_index,
+                 hnsw=options.hnsw, seed=ctx.seed)
+    return GPCritic(gp, with_history, target)
 
 
 def build_critic(ctx: CriticContext, options: LocalGPOptions) -> GPCritic:

@@ -1,15 +1,18 @@
-"""Exact K-nearest-neighbour search for the local GP: a k-d tree in low dimension, a certified float32
-matmul screen in high dimension (H-CRITIC's 87-D queries)."""
+"""K-nearest-neighbour search for the local GP: exact -- a k-d tree in low dimension, a certified float32 matmul
+screen in high dimension (H-CRITIC's 87-D queries) -- or, on request, approximate: faiss's HNSW graph."""
 
 from __future__ import annotations
 
-from typing import Literal
+from contextlib import contextmanager
+from typing import Literal, get_args
 
 import numpy as np
 import torch
 from scipy.spatial import cKDTree
 
-NeighbourIndex = Literal["auto", "kdtree", "brute"]
+from bench_critic.critics.options import HNSWOptions, NeighbourIndexName
+
+NeighbourIndex = NeighbourIndexName
 
 KDTREE_MAX_DIM = 16
 """Largest input dimension for which ``"auto"`` picks a k-d tree: above ~16-D a k-d tree visits most leaves
@@ -19,24 +22,45 @@ _BRUTE_ELEMENTS = 1 << 23  # distance-matrix entries per brute-force chunk (32 M
 _U32 = 2.0**-24  # float32 unit roundoff
 
 
-class NearestNeighbours:
-    """The K nearest of N points (rows of ``xn``, already normalized) to each query, nearest first."""
+ANN_EXTRA = "ann"
+"""The optional dependency group that installs the approximate index's library (faiss-cpu)."""
 
-    def __init__(self, xn: torch.Tensor, k: int, index: NeighbourIndex = "auto"):
+
+class NearestNeighbours:
+    """The K nearest of N points (rows of ``xn``, already normalized) to each query, nearest first.
+
+    ``"kdtree"`` and ``"brute"`` are exact and agree with each other row for row. ``"hnsw"`` is approximate: faiss's
+    ``IndexHNSWFlat`` graph (float32) with the settings ``hnsw``, built single-threaded so that the graph -- and
+    so every search -- is a function of the points, their order, the settings and ``seed`` alone (faiss's
+    multi-threaded insertion is not deterministic); searches run on ``torch.get_num_threads()`` threads (each
+    query's search is independent, so their result does not depend on the count). Its K results are re-ranked
+    by exact float64 distances; a query it returns fewer than K for is searched exactly.
+    """
+
+    def __init__(self, xn: torch.Tensor, k: int, index: NeighbourIndex = "auto", hnsw: HNSWOptions | None = None,
+                 seed: int = 0):
         n, dim = xn.shape
         if not 1 <= k <= n:
             raise ValueError(f"k must be in [1, {n}] (the number of training points), got {k}")
         if index == "auto":
             index = "kdtree" if dim <= KDTREE_MAX_DIM else "brute"
-        if index not in ("kdtree", "brute"):
-            raise ValueError(f"neighbour_index must be 'auto', 'kdtree' or 'brute', got {index!r}")
+        if index not in get_args(NeighbourIndexName):
+            raise ValueError(f"neighbour_index must be one of {', '.join(map(repr, get_args(NeighbourIndexName)))}, "
+                             f"got {index!r}")
         self.k, self.dim = k, dim
-        self.index: Literal["kdtree", "brute"] = index
+        self.index: Literal["kdtree", "brute", "hnsw"] = index
         self._xn = xn
         self._tree: cKDTree | None = None
+        self._hnsw = None
+        self.hnsw: HNSWOptions | None = None  # the HNSW graph's settings ("hnsw" only)
         self.brute_rechecks = 0  # queries whose float32 screen was not certified and were searched in float64
+        self.hnsw_fallbacks = 0  # queries the HNSW graph returned fewer than K points for, searched exactly
         if index == "kdtree":
             self._tree = cKDTree(xn.numpy())
+        elif index == "hnsw":
+            self.hnsw = hnsw if hnsw is not None else HNSWOptions()
+            self._hnsw = _build_hnsw(xn, self.hnsw, seed)
+            self._sqnorm = (xn * xn).sum(dim=1)  # for the exact fallback only
         else:
             sqnorm = (xn * xn).sum(dim=1)
             # float32 copies for the screening matmul (half the memory traffic and ~1.7x the speed of float64).
@@ -57,7 +81,46 @@ class NearestNeighbours:
             # workers=1: the planner may already run one search per core; the caller owns the parallelism.
             _, idx = self._tree.query(qn, k=self.k, workers=1)
             return torch.from_numpy(np.asarray(idx, dtype=np.int64).reshape(len(qn), self.k))
+        if self._hnsw is not None:
+            return self._approximate(qn)
         return self._brute(torch.from_numpy(qn))
+
+    def set_ef_search(self, ef_search: int) -> None:
+        """Widen or narrow the HNSW search's candidate list (``hnsw.ef_search``) without rebuilding the graph."""
+        if self._hnsw is None:
+            raise ValueError(f"ef_search is a setting of the 'hnsw' neighbour index, not of {self.index!r}")
+        if ef_search < self.k:
+            raise ValueError(f"ef_search must be at least k ({self.k}), got {ef_search}")
+        self.hnsw = self.hnsw.model_copy(update={"ef_search": HNSWOptions(ef_search=ef_search).ef_search})
+        self._hnsw.hnsw.efSearch = ef_search
+
+    @property
+    def index_bytes(self) -> int:
+        """Memory the search structure holds beyond the float64 points it was given (HNSW: faiss's float32 copy of
+        them and its graph; brute force: the float32 copy; k-d tree: its node and index arrays)."""
+        if self._hnsw is not None:
+            graph = self._hnsw.hnsw
+            links = graph.neighbors.size() * 4 + graph.levels.size() * 4 + graph.offsets.size() * 8
+            return int(self._hnsw.ntotal * self.dim * 4 + links)  # float32 vectors, int32 links and levels
+        if self._tree is not None:
+            return int(self._tree.indices.nbytes + self._tree.data.nbytes)  # cKDTree keeps its own copy of the data
+        return int(self._xn32.nbytes + self._sqnorm32.nbytes + self._sqnorm.nbytes)
+
+    def _approximate(self, qn: np.ndarray) -> torch.Tensor:
+        """The HNSW graph's K nearest, re-ranked by exact float64 distances (stable: ties keep the graph's order)."""
+        import faiss
+
+        with _faiss_threads(faiss, torch.get_num_threads()):
+            _, found = self._hnsw.search(np.ascontiguousarray(qn, dtype=np.float32), self.k)
+        found = torch.from_numpy(np.asarray(found, dtype=np.int64))
+        q = torch.from_numpy(qn)
+        short = (found < 0).any(dim=1)
+        if bool(short.any()):  # a graph cut off from part of the data (only seen with tiny ef on tiny data)
+            found[short] = self._exact(q[short])
+            self.hnsw_fallbacks += int(short.sum())
+        diff = self._xn[found] - q[:, None, :]
+        order = torch.sort((diff * diff).sum(-1), dim=1, stable=True).indices
+        return found.gather(1, order)
 
     def _brute(self, q: torch.Tensor) -> torch.Tensor:
         """Exact K nearest neighbours by a float32 matmul screen, re-ranked and certified in float64.
@@ -105,3 +168,32 @@ class NearestNeighbours:
         diff = self._xn[cand] - block[:, None, :]
         order = torch.sort((diff * diff).sum(-1), dim=1, stable=True).indices
         return cand.gather(1, order[:, :self.k])
+
+
+@contextmanager
+def _faiss_threads(faiss, threads: int):
+    """faiss's OpenMP thread count set to ``threads`` for the block, then put back."""
+    before = faiss.omp_get_max_threads()
+    faiss.omp_set_num_threads(threads)
+    try:
+        yield
+    finally:
+        faiss.omp_set_num_threads(before)
+
+
+def _build_hnsw(xn: torch.Tensor, options: HNSWOptions, seed: int):
+    """faiss's HNSW graph over the rows of ``xn``, built on one thread (deterministic), levels drawn from ``seed``."""
+    try:
+        import faiss
+    except ImportError as err:
+        raise ImportError(f"neighbour_index 'hnsw' needs the faiss library (faiss-cpu), which is not installed: "
+                          f"pip install 'bench-critic[{ANN_EXTRA}]' ({err})") from None
+    if not 0 <= seed < 2**63:
+        raise ValueError(f"seed must be in [0, 2**63), got {seed}")
+    index = faiss.IndexHNSWFlat(xn.shape[1], options.m)
+    index.hnsw.efConstruction = options.ef_construction
+    index.hnsw.efSearch = options.ef_search
+    index.hnsw.rng = faiss.RandomGenerator(seed)  # the nodes' levels (faiss's own default seed is 12345)
+    with _faiss_threads(faiss, 1):
+        index.add(np.ascontiguousarray(xn.numpy(), dtype=np.float32))
+    return index
