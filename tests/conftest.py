@@ -1,3 +1,5 @@
+import statistics
+import time
 from pathlib import Path
 
 import pytest
@@ -18,6 +20,16 @@ SUITE_QUICK = {"data": {"episodes": 64},
                "planning": {"seeds": 2, "failure_threshold": 0.5, "planner": {"iterations": 1500}}}
 SUITE_QUICK_SETS = ["data.episodes=64", "planning.seeds=2", "planning.failure_threshold=0.5",
                     "planning.planner.iterations=1500"]
+
+
+def median_seconds(fn, repeats: int) -> float:
+    """The median wall time of ``repeats`` calls of ``fn`` (benchmarks that report a ratio measured in one run)."""
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
 
 
 def suite_quick(overrides: dict | None = None, **kwargs):

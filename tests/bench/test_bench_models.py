@@ -1,6 +1,5 @@
 """Speed of the learned models (``tox -e bench``): predict throughput against a bare torch forward."""
 
-import time
 
 import numpy as np
 import pytest
@@ -11,6 +10,8 @@ from bench_critic.models.nets import Standardizer, fold, mlp
 from bench_critic.models.train import train
 from bench_critic.models.transition import TransitionModel
 
+from conftest import median_seconds
+
 pytestmark = [pytest.mark.benchmark, pytest.mark.usefixtures("one_torch_thread")]
 
 
@@ -20,15 +21,6 @@ def _model():
     x = torch.randn(1000, 6)
     return TransitionModel([fold(net, Standardizer.fit(x), Standardizer.fit(torch.randn(1000, 4)))],
                            TransitionConfig())
-
-
-def _median_time(fn, repeats):
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return float(np.median(times))
 
 
 @pytest.mark.parametrize("batch", [1, 64, 1024, 16384])
@@ -44,7 +36,7 @@ def test_predict_throughput_vs_bare_forward(benchmark, batch):
             model.predict(states, actions)
 
     benchmark.pedantic(predict, rounds=20, iterations=1, warmup_rounds=2)
-    ours = _median_time(predict, 20) / inner  # measured here too, so the ratio holds with --benchmark-disable
+    ours = median_seconds(predict, 20) / inner  # measured here too, so the ratio holds with --benchmark-disable
     x = torch.from_numpy(np.concatenate([states, actions], axis=1).astype(np.float32))
     net = model.nets[0]
 
@@ -53,7 +45,7 @@ def test_predict_throughput_vs_bare_forward(benchmark, batch):
             for _ in range(inner):
                 net(x)
 
-    base = _median_time(bare, 20) / inner
+    base = median_seconds(bare, 20) / inner
     benchmark.extra_info.update(batch=batch, states_per_s=round(batch / ours), bare_states_per_s=round(batch / base),
                                 ratio_to_bare=round(ours / base, 3))
     print(f"\nbatch {batch:>5}: predict {batch / ours:>12,.0f} states/s, bare forward {batch / base:>12,.0f} "

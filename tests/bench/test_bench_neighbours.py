@@ -22,6 +22,8 @@ from bench_critic.critics.local_gp import LocalGP
 from bench_critic.critics.options import HNSWOptions
 from bench_critic.standardize import Standardizer
 
+from conftest import median_seconds
+
 pytestmark = pytest.mark.benchmark
 
 BATCH = 1024
@@ -40,15 +42,6 @@ def threads(request):
     torch.set_num_threads(before)
 
 
-def _median_seconds(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return float(np.median(times))
-
-
 # ------------------------------------------------------------------ GEMM rate
 @pytest.mark.parametrize("threads", THREADS, indirect=True)
 @pytest.mark.parametrize("dtype", ["float32", "float64"])
@@ -64,7 +57,7 @@ def test_gemm_gflops(benchmark, dtype, threads):
     square = 2 * 2048**3 / benchmark.stats.stats.median / 1e9
     rows, n = (1 << 23) // 400_000, 400_000
     q, x = torch.randn(rows, DIM, generator=gen, dtype=dt), torch.randn(n, DIM, generator=gen, dtype=dt)
-    screen = 2 * rows * DIM * n / _median_seconds(lambda: torch.mm(q, x.T), 5) / 1e9
+    screen = 2 * rows * DIM * n / median_seconds(lambda: torch.mm(q, x.T), 5) / 1e9
     _GEMM[dtype, threads] = square
     benchmark.extra_info.update(dtype=dtype, threads=threads, square_gflops=round(square, 1),
                                 screen_shape=f"({rows}, {DIM}) x ({DIM}, {n})", screen_gflops=round(screen, 1))
@@ -118,7 +111,7 @@ def test_exact_search_queries_per_second_and_share_of_gemm(benchmark, kind, thre
     benchmark.pedantic(gp.index.search, args=(qn,), rounds=3, iterations=1, warmup_rounds=1)
     recheck_fraction = (gp.brute_rechecks - rechecks) / (4 * BATCH)
     search_qps = BATCH / benchmark.stats.stats.median
-    predict_qps = BATCH / _median_seconds(lambda: gp.predict(s["queries"]), 3)
+    predict_qps = BATCH / median_seconds(lambda: gp.predict(s["queries"]), 3)
     flop = 2 * 400_000 * DIM
     gemm = _GEMM.get(("float32", threads))
     share = search_qps * flop / (gemm * 1e9) if gemm else None
@@ -136,7 +129,7 @@ def _approximate(benchmark, kind: str, n: int, threads: int, options: HNSWOption
     gp, build_s = _hnsw(kind, n, options)
     benchmark.pedantic(gp.index.search, args=(s["qn"],), rounds=3, iterations=1, warmup_rounds=1)
     search_qps = BATCH / benchmark.stats.stats.median
-    predict_qps = BATCH / _median_seconds(lambda: gp.predict(s["queries"]), 3)
+    predict_qps = BATCH / median_seconds(lambda: gp.predict(s["queries"]), 3)
     recall = recall_at_k(s["xn"], s["qn"], gp.index.search(s["qn"]).numpy(), s["truth"])
     mb = gp.index.index_bytes / 2**20
     benchmark.extra_info.update(data=kind, threads=threads, n_train=n, dim=DIM, k=K, batch=BATCH,
