@@ -191,7 +191,7 @@ def test_cells_pair_every_layouts_plans_by_seed_with_enough_pairs(path, least, t
     cfg = sc.planning
     per_layout = len(cfg.goals) + (cfg.random_goals.count if cfg.random_goals else 0)
     n_goals = cfg.family.layouts * per_layout
-    todo = cells(sc, tmp_path, n_goals)
+    todo = cells(sc, n_goals)
     assert len({c.plan_id for c in todo}) == len(todo)
     by_variant = {v.name: {(c.goal // per_layout, c.goal, c.seed) for c in todo if c.variant == v.name}
                   for v in cfg.variants}

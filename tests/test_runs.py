@@ -36,10 +36,14 @@ class Killed(Exception):
 class DiesAfter:
     """A serial executor killed after ``n`` finished tasks (what a SIGKILL leaves, minus the process)."""
 
+    workers = 1
+
     def __init__(self, n: int):
         self.n = n
 
-    def map(self, fn, items):
+    def map(self, fn, items, context=None):
+        if context is not None:
+            context.install()
         for i, item in enumerate(items):
             if i == self.n:
                 raise Killed

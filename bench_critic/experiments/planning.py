@@ -34,7 +34,7 @@ from bench_critic.data.episodes import STATE_NAMES
 from bench_critic.data.store import Dataset, data_key, split_episodes
 from bench_critic.evaluation.execution import Trial
 from bench_critic.evaluation.modes import EXECUTIONS
-from bench_critic.executors import Executor
+from bench_critic.executors import Executor, Sharing
 from bench_critic.hand.spec import GEOMETRY_NAMES, POSE_NAMES
 from bench_critic.models.fitting import failure_classifier
 from bench_critic.planning.config import YARDSTICK
@@ -86,7 +86,7 @@ def build_problems(sc: Scenario, dataset: Dataset) -> list[Problem]:
     return problems
 
 
-# ---------------------------------------------------------------------- models, per process
+# ---------------------------------------------------------------------- models: built by the driver, sent to workers
 @dataclass
 class PlanningSetup:
     critics: CriticSetup
@@ -99,7 +99,8 @@ _MEMO: dict[tuple[str, str], PlanningSetup] = {}
 
 
 def planning_setup(sc: Scenario, cache_root: str | Path, executor=None, progress=None) -> PlanningSetup:
-    """The data, models, critics' samples, classifier and problems of a planning scenario, once per process."""
+    """The data, models, critics' samples, classifier and problems of a planning scenario, once per process (the
+    driver's: the cells get it from their map's context, :class:`CellsContext`)."""
     key = (sc.digest(), str(cache_root))
     if key not in _MEMO:
         cs = prepare(sc, cache_root, executor, progress)
@@ -115,6 +116,46 @@ def built_critic(setup: PlanningSetup, sc: Scenario, cache_root: str | Path, nam
     if name not in setup.built:
         setup.built[name] = make_critic(name, critic_context(setup.critics, sc, cache_root))
     return setup.built[name]
+
+
+_SENT: dict[str, PlanningSetup] = {}  # in a worker: the setup the driver sent, by scenario digest
+
+
+@dataclass(frozen=True)
+class CellsContext:
+    """What every cell of a planning run shares (an ``executors.TaskContext``): the driver's setup with every critic
+    its cells use already built, installed once per worker process -- so a cell reads no artifact cache."""
+
+    digest: str
+    setup: PlanningSetup
+
+    def install(self) -> None:
+        _SENT.clear()  # one scenario per process at a time
+        _SENT[self.digest] = self.setup
+
+
+def cells_context(sc: Scenario, cache_root: str | Path, setup: PlanningSetup,
+                  score_with: tuple[str, ...] = ()) -> CellsContext:
+    """The context of ``sc``'s cells: ``setup`` with the critics of its variants and ``score_with`` built here (on one
+    torch thread, as a cell's worker builds; the ensemble a critic may ask for is trained or loaded here)."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        for name in dict.fromkeys([*(v.critic for v in sc.planning.variants if v.critic), *score_with]):
+            built_critic(setup, sc, cache_root, name)
+    finally:
+        torch.set_num_threads(threads)
+    return CellsContext(sc.digest(), setup)
+
+
+def sent_setup(sc: Scenario) -> PlanningSetup:
+    """The setup the driver sent this process for ``sc``'s cells (``CellsContext.install``)."""
+    if sc.digest() not in _SENT:
+        raise RuntimeError(f"scenario {sc.name!r}: no planning setup was sent to this process; map run_cell with "
+                           "context=cells_context(...)")
+    return _SENT[sc.digest()]
 
 
 def segment_starts(plan: Plan) -> np.ndarray:
@@ -191,8 +232,9 @@ def _loads(states: np.ndarray, t: int) -> tuple[float, float]:
 # ---------------------------------------------------------------------- cells
 @dataclass(frozen=True)
 class Cell:
+    """One plan and its rollouts; the models come from the map's context (``CellsContext``), not from a cache."""
+
     scenario: Scenario
-    cache_root: str
     goal: int
     variant: str
     seed: int
@@ -209,11 +251,11 @@ def run_cell(cell: Cell) -> dict[str, list[dict]]:
     torch.set_num_threads(1)
     started = time.perf_counter()
     sc, cfg = cell.scenario, cell.scenario.planning
-    setup = planning_setup(sc, cell.cache_root)
+    setup = sent_setup(sc)
     problem = setup.problems[cell.goal]
     n_h = sc.critics.n_history
     spec = next(v for v in cfg.variants if v.name == cell.variant)
-    critic = None if spec.critic is None else built_critic(setup, sc, cell.cache_root, spec.critic)
+    critic = None if spec.critic is None else setup.built[spec.critic]
     cost = make_cost(spec.cost, critic, n_h)
     planner_cfg = cfg.planner_for(spec.name)
     planner = make_planner(planner_cfg, problem, setup.critics.model, cost, setup.classifier)
@@ -228,7 +270,7 @@ def run_cell(cell: Cell) -> dict[str, list[dict]]:
     yard = np.full(len(plan.actions), np.nan)
     yardstick = None
     if any(v.critic == YARDSTICK for v in cfg.variants) and plan.solved:
-        yardstick = built_critic(setup, sc, cell.cache_root, YARDSTICK)
+        yardstick = setup.built[YARDSTICK]
         scores = segment_scores(plan, CriticEdges(None, yardstick, n_h))
         yard = np.repeat(scores, plan.segment_durations)
     stats = plan.stats.summary()
@@ -251,7 +293,7 @@ def run_cell(cell: Cell) -> dict[str, list[dict]]:
              for t, (x, y) in enumerate(plan.states[:, :2])] if plan.solved else []
     rollouts, edges, poses, replans = [], [], [], []
     detail = cell.seed < cfg.detail_plans
-    scoring = {name: built_critic(setup, sc, cell.cache_root, name) for name in cell.score_with}
+    scoring = {name: setup.built[name] for name in cell.score_with}
     if plan.solved:
         trial = Trial(sc.hand, sc.seed, plan, problem, cfg.rollouts, (cell.goal, cell.seed),
                       cfg.detail_rollouts if detail else 0, replanner)
@@ -296,9 +338,10 @@ def run_cell(cell: Cell) -> dict[str, list[dict]]:
     return {**out, "replans": replans} if cfg.execution.replans else out
 
 
-def cells(sc: Scenario, cache_root: str | Path, n_goals: int, score_with: tuple[str, ...] = ()) -> list[Cell]:
+def cells(sc: Scenario, n_goals: int, score_with: tuple[str, ...] = ()) -> list[Cell]:
+    """Every (goal, variant, plan seed) cell (a cell's models come with its map's context, not from a cache)."""
     cfg = sc.planning
-    return [Cell(sc, str(cache_root), g, v.name, s, score_with) for g in range(n_goals) for s in range(cfg.seeds)
+    return [Cell(sc, g, v.name, s, score_with) for g in range(n_goals) for s in range(cfg.seeds)
             for v in cfg.variants]
 
 
@@ -320,12 +363,19 @@ def plan_and_record(sc: Scenario, run_dir: RunDir, cache_root: str | Path, execu
                    start_state=problems[0].start.tolist())
     specs = [p.spec(g) for g, p in enumerate(problems)]  # what reports and the recording draw
     atomic_write_text(run_dir.path / "problem.json", json.dumps({"problems": specs}, indent=1))
-    todo = cells(sc, cache_root, len(problems), score_with)
+    todo = cells(sc, len(problems), score_with)
     replanning = sc.planning.execution.replans
     out: dict[str, list[dict]] = {"plans": [], "rollouts": [], "paths": [], "scores": [], "edges": [],
                                   "hand_poses": [], "tree": [], **({"replans": []} if replanning else {})}
     with run_dir.stage("plan_and_roll_out"):
-        for res in run_dir.map_cells("plan_and_roll_out", run_cell, todo, [c.plan_id for c in todo], executor,
+        def context() -> CellsContext:  # what the cells plan with travels with their map, not through the cache
+            built = time.perf_counter()
+            out = cells_context(sc, cache_root, setup, score_with)
+            run_dir.record(cells_context_s=round(time.perf_counter() - built, 2))  # the critics' fits, done here
+            return out
+
+        sharing = Sharing(executor, context)
+        for res in run_dir.map_cells("plan_and_roll_out", run_cell, todo, [c.plan_id for c in todo], sharing,
                                      progress):
             for k in out:
                 out[k] += res.get(k, [])  # cells stored before the recording's detail existed carry none
