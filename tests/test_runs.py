@@ -76,7 +76,9 @@ def test_resume_after_a_kill_equals_an_uninterrupted_run(tiny_planning, quick_ca
     parts = plans[["setup_s", "planning_s", "execution_s"]]
     assert (parts >= 0).all().all() and (parts.sum(axis=1) <= plans["cell_s"]).all()
     assert (plans["planning_s"] >= plans["plan_time_s"]).all() and (plans["execution_s"] > 0).any()
-    assert "## Where the time went" in (whole.path / "report.md").read_text()
+    report, fitted = (whole.path / "report.md").read_text(), read_manifest(whole.path)["cells_context_s"]
+    assert "## Where the time went" in report and fitted >= 0  # the critics built once, by the driver
+    assert f"the cells were sent before them, in {fitted:.1f} s (`cells_context_s` in the manifest)" in report
 
     killed = RunDir.create(tiny_planning, "test", tmp_path / "killed")
     with pytest.raises(Killed):

@@ -309,23 +309,30 @@ def write_planning_report(run_dir: str | Path) -> str:
               "![plans](plans.png)", "", "![success rate](success.png)", "",
               "Anytime behaviour: share of plans solved, best cost relative to each plan's final best, and the best "
               "solution's path length over the search's wall time (median and interquartile band over plans):", "",
-              "![anytime](anytime.png)", "", *_time_lines(plans), *_replay_lines(run_dir), *_copy_lines(manifest),
+              "![anytime](anytime.png)", "", *_time_lines(plans, manifest), *_replay_lines(run_dir),
+              *_copy_lines(manifest),
               "## What this does not show", "",
               *_caveats(summary, plans, rollouts, executed == OPEN_LOOP), ""]
     return write_report(run_dir, lines)
 
 
-def _time_lines(plans) -> list[str]:
-    """Where the plans' cells spent their time (the plans table's ``*_s`` parts; runs before them have none)."""
+def _time_lines(plans, manifest: dict) -> list[str]:
+    """Where the plans' cells spent their time (the plans table's ``*_s`` parts; runs before them have none), and
+    the driver's fit of the critics the cells were sent (``cells_context_s``; runs before it fitted them per worker,
+    in the first cell's setup)."""
     parts = ("setup_s", "planning_s", "execution_s", "cell_s")
     if not set(parts) <= set(plans.columns) or plans["cell_s"].isna().all():
         return []
     total = plans.groupby("variant", sort=False)[list(parts)].sum()
     lines = ["## Where the time went", "",
-             "Wall time of the plans' cells in their worker processes, summed per variant: loading or fitting the "
-             "data, models and critics (once per worker, so in that worker's first cell), planning, executing the plan "
-             "(the rollouts, with any replans and the scoring of executed edges) and the rest (tables). Shares of "
-             "each variant's total; the median cell beside them (this run's machine and load).", "",
+             "Wall time of the plans' cells in their worker processes, summed per variant: the setup, planning, "
+             "executing the plan (the rollouts, with any replans and the scoring of executed edges) and the rest "
+             "(tables). Shares of each variant's total; the median cell beside them (this run's machine and load). "
+             + (f"The driver built the models and critics the cells were sent before them, in "
+                f"{fmt_number(fitted, 1)} s (`cells_context_s` in the manifest)."
+                if (fitted := manifest.get("cells_context_s")) is not None else
+                "This run's workers loaded or fitted the data, models and critics themselves, once per worker (in "
+                "that worker's first cell's setup)."), "",
              "| variant | cells | total (s) | setup | planning | execution | rest | median cell (s) |",
              "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for variant, r in total.iterrows():
