@@ -93,6 +93,10 @@ def test_resume_after_a_kill_equals_an_uninterrupted_run(tiny_planning, quick_ca
     assert manifest["status"] == "complete" and manifest["cells"]["plan_and_roll_out"] == {"total": 4, "reused": 3}
     assert len(manifest["resumed_utc"]) == 1
     assert_same(tables(whole.path), tables(resumed.path))
+    # What the cells cost in their workers, the 3 reused ones' as measured when they ran, and the driver's own.
+    cost = manifest["resources"]["plan_and_roll_out"]
+    assert cost["measured_cells"] == 4 and cost["cells_cpu_s"] > 0 and cost["worker_peak_rss_mb"] > 50
+    assert manifest["driver"]["cpu_s"] > 0 and manifest["driver"]["peak_rss_mb"] >= cost["worker_peak_rss_mb"]
 
 
 def test_a_run_in_which_no_plan_is_solved_still_completes(tiny_planning, quick_cache, quick_data, tmp_path):

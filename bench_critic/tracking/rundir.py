@@ -15,7 +15,9 @@ before the kill come from the artifact cache, where each was stored as it finish
 from __future__ import annotations
 
 import json
+import resource
 import shutil
+import sys
 import time
 from collections.abc import Callable, Sequence
 from contextlib import contextmanager
@@ -86,20 +88,36 @@ class RunDir:
         store = self.path / "cells" / name
         store.mkdir(parents=True, exist_ok=True)
         files = [store / f"{i:05d}.json" for i in range(len(cells))]
-        results: list = [_read_cell(f, k) for f, k in zip(files, keys, strict=True)]
-        todo = [i for i, r in enumerate(results) if r is None]
+        stored = [_read_cell(f, k) for f, k in zip(files, keys, strict=True)]
+        results: list = [None if s is None else s["result"] for s in stored]
+        used = [_cost(s) for s in stored if s is not None]  # what the reused cells cost when they ran
+        todo = [i for i, s in enumerate(stored) if s is None]
         done = len(cells) - len(todo)
         self.manifest.setdefault("cells", {})[name] = {"total": len(cells), "reused": done}
         self._write()
         if progress:
             progress(done, len(cells), 0, stage=name)
-        for n, (i, res) in enumerate(zip(todo, executor.map(fn, [cells[i] for i in todo]), strict=True)):
-            text = json.dumps({"key": keys[i], "result": res}, default=_plain)
+        tasks = [(fn, cells[i]) for i in todo]
+        for n, (i, (res, cost)) in enumerate(zip(todo, executor.map(measured, tasks), strict=True)):
+            text = json.dumps({"key": keys[i], "result": res, **cost}, default=_plain)
             atomic_write_text(files[i], text)
             results[i] = json.loads(text)["result"]
+            used.append(cost)
             if progress:
                 progress(done + n + 1, len(cells), 0, stage=name)
+        self._record_costs(name, used)
         return results
+
+    def _record_costs(self, name: str, costs: list[dict | None]) -> None:
+        """The manifest's ``resources[name]``: the CPU seconds its cells took in their worker processes (summed)
+        and the largest peak resident memory of a worker process that ran one, over the cells that measured them
+        (cells stored before the measurement have none: ``measured_cells`` says how many did)."""
+        known = [c for c in costs if c]
+        self.manifest.setdefault("resources", {})[name] = {
+            "cells_cpu_s": round(sum(c["cpu_s"] for c in known), 2),
+            "worker_peak_rss_mb": round(max((c["peak_rss_mb"] for c in known), default=0.0), 1),
+            "measured_cells": len(known)}
+        self._write()
 
     @contextmanager
     def stage(self, name: str):
@@ -120,6 +138,9 @@ class RunDir:
 
     def complete(self) -> None:
         self.manifest.pop("reason", None)
+        # The driver process's own CPU time and peak memory (this process, its threads included; the workers'
+        # are in ``resources``). A resumed run's driver counts from its own start.
+        self.manifest["driver"] = {"cpu_s": round(time.process_time(), 2), "peak_rss_mb": round(_peak_rss_mb(), 1)}
         self.manifest["status"] = "complete"
         self.manifest["finished_utc"] = _utc()
         self._write()
@@ -174,13 +195,36 @@ def _plain(obj):
     raise TypeError(f"cell results must be JSON data, got {type(obj).__name__}")
 
 
-def _read_cell(path: Path, key: str):
-    """A stored cell result, or None when absent, unreadable or stored for another cell."""
+def _read_cell(path: Path, key: str) -> dict | None:
+    """A stored cell (its ``result`` and, where measured, its cost), or None when absent, unreadable or stored for
+    another cell."""
     try:
         stored = json.loads(path.read_text())
     except (OSError, ValueError):
         return None
-    return stored["result"] if isinstance(stored, dict) and stored.get("key") == key else None
+    return stored if isinstance(stored, dict) and stored.get("key") == key and "result" in stored else None
+
+
+def _cost(stored: dict) -> dict | None:
+    return {k: stored[k] for k in COST_FIELDS} if all(k in stored for k in COST_FIELDS) else None
+
+
+COST_FIELDS = ("cpu_s", "peak_rss_mb")
+
+
+def _peak_rss_mb() -> float:
+    """This process's peak resident memory so far, MiB (``ru_maxrss`` is KiB on Linux, bytes on macOS)."""
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return peak / 2**20 if sys.platform == "darwin" else peak / 2**10
+
+
+def measured(task: tuple[Callable, object]) -> tuple[object, dict]:
+    """``fn(cell)`` of ``task = (fn, cell)`` in a worker, with what it cost there: the CPU seconds of the worker
+    process during the cell (its threads included) and the process's peak resident memory after it."""
+    fn, cell = task
+    start = time.process_time()
+    result = fn(cell)
+    return result, {"cpu_s": round(time.process_time() - start, 3), "peak_rss_mb": round(_peak_rss_mb(), 1)}
 
 
 def _utc() -> str:
