@@ -466,3 +466,26 @@ def test_nodes_per_iteration_is_validated_and_left_out_of_the_settings_at_one():
     assert "nodes_per_iteration" not in TreePlannerConfig().model_dump()
     dumped = TreePlannerConfig(nodes_per_iteration=8).model_dump()
     assert dumped["nodes_per_iteration"] == 8 and TreePlannerConfig.model_validate(dumped).nodes_per_iteration == 8
+
+
+def test_a_replan_from_inside_the_clearance_band_leaves_it_and_never_nears_the_obstacle():
+    """A hand that drifted into an obstacle's clearance band (a replan's start, Problem.from_state): edges from nodes
+    inside the band need only their node's clearance, so the tree gets out and never comes nearer than the start;
+    without that rule every edge from the start is invalid (one step moves at most 1.4 mm, the band is 3 mm)."""
+    from dataclasses import replace
+
+    band = replace(problem(), clearance_mm=3.0)
+    start_gap = 0.2
+    posed = band.from_state(np.array([-(OBSTACLE.radius + start_gap), 0.0]))
+    planner = Planner(posed, SingleIntegrator(), make_cost("path_length"), TreePlannerConfig(iterations=1500))
+    plan = planner.solve(0)
+    assert plan.solved
+    gaps = obstacle_clearance([OBSTACLE], plan.states[:, :2])
+    assert gaps.min() >= start_gap - 1e-9 and gaps[-1] >= 3.0
+    starts = np.concatenate([[0], np.cumsum(plan.segment_durations)[:-1]])
+    outside = np.flatnonzero(gaps[starts] >= 3.0)  # segments that start outside the band keep the band's clearance
+    assert len(outside) and (gaps[starts[outside[0]]:] >= 3.0 - 1e-9).all()
+    planner._band_start = False  # the strict rule: nothing leaves the start
+    assert not planner.solve(0).solved
+    strict = Planner(band, SingleIntegrator(), make_cost("path_length"), TreePlannerConfig(iterations=300))
+    assert not strict._band_start  # a strict problem's planner is unchanged

@@ -48,6 +48,7 @@ from pydantic import Field, model_serializer, model_validator
 from bench_critic.config_base import PositiveFloat, PositiveInt
 from bench_critic.plan_names import NO_SOLUTION, SOLVED
 from bench_critic.planning.costs import path_length_mm
+from bench_critic.planning.geometry import obstacle_clearance
 from bench_critic.planning.interfaces import PLANNERS, Branch, Cost, PlannerConfig
 from bench_critic.planning.problem import Problem
 from bench_critic.planning.tree_batch import (
@@ -198,6 +199,11 @@ class Planner:
         self._metric_weight = w
         self._queries_critic = int(cost.queries_per_edge)
         self._screen = ClearanceScreen(problem.obstacles)
+        # A replan may start inside an obstacle's clearance band (Problem.from_state): an edge from a node inside the
+        # band then needs only the clearance its node has (never nearer an obstacle than it already is), so that
+        # the tree can leave the band; edges from nodes outside it keep the band's clearance, as always.
+        gap = float(obstacle_clearance(problem.obstacles, problem.start[None, :2])[0]) if problem.obstacles else np.inf
+        self._band_start = not problem.strict_start and gap < problem.clearance_mm
         # Workspace.sample's cell centres, found once (it finds them per call: a scan of the grid per round).
         self._centres = problem.workspace.cell_centres()
 
@@ -241,6 +247,12 @@ class Planner:
         within = steps[None, :] <= durations[:, None]  # (K, d_max): the steps each candidate takes
         ok = ~within  # only the steps a candidate takes are checked
         ok[within] = yield Call(POSITIONS, self._valid_positions, (traj[:, 1:, :2][within],), id(self.problem))
+        if self._band_start:  # edges of nodes inside the band need the node's own clearance
+            gap = obstacle_clearance(self.problem.obstacles, starts[:, :2])
+            again = within & ~ok & (gap < self.problem.clearance_mm)[:, None]
+            need = np.broadcast_to(np.maximum(gap, 0.0)[:, None], again.shape)[again]
+            xy = traj[:, 1:, :2][again]
+            ok[again] = self.problem.workspace.contains(xy) & self._screen.at_least(xy, need)
         if self.classifier is not None:
             d = traj.shape[1] - 1
             prob = yield Call(PROB, self.classifier, (traj[:, :-1].reshape(n * d, -1), np.repeat(actions, d, axis=0)))
