@@ -45,6 +45,10 @@ BROKEN = [
      "planning.variants.0", "unknown cost 'NOPE'; expected one of"),
     ("unknown_critic_options", "extends: {H}\ncritics:\n  options: {{NOPE: {{}}}}\n", "critics.options",
      "unknown critic 'NOPE'; expected one of CRITIC"),
+    ("critic_option", "extends: {H}\ncritics:\n  options: {{H-CRITIC: {{neighbour_index: bogus}}}}\n",
+     "critics.options.H-CRITIC.neighbour_index", "Input should be 'auto', 'kdtree', 'brute' or 'hnsw' (got 'bogus')"),
+    ("critic_option_key", "extends: {H}\ncritics:\n  options: {{H-CRITIC-R: {{hnsw: {{mm: 3}}}}}}\n",
+     "critics.options.H-CRITIC-R.hnsw.mm", "unknown field"),
     ("unknown_profile", "extends: {H}\nprofiles: {{fast: {{}}}}\n", "profiles", "unknown profile 'fast'"),
     ("unknown_hand_section", "extends: {H}\nhands: {{four-finger: {{}}}}\n", "hands", "unknown hand model"),
     ("missing_field", "extends: {H}\nplanning:\n  goals: [{{center: [1, -90], obstacles: [{{horseshoe: "

@@ -218,14 +218,15 @@ def test_the_option_defaults_are_left_out_of_the_resolved_form_and_hash():
 
 @pytest.mark.parametrize("options, critics, message", [
     ({"H-CRITIC": {"neighbour_index": "annoy"}}, {},
-     "neighbour_index: Input should be 'auto', 'kdtree', 'brute' or 'hnsw' (got 'annoy')"),
+     "critics.options.H-CRITIC.neighbour_index: Input should be 'auto', 'kdtree', 'brute' or 'hnsw' (got 'annoy')"),
     ({"H-CRITIC": {"hnsw": {"m": 16}}}, {},
-     "hnsw: settings of the 'hnsw' neighbour index, but neighbour_index is 'auto'"),
+     "critics.options.H-CRITIC.hnsw: settings of the 'hnsw' neighbour index, but neighbour_index is 'auto'"),
     ({"H-CRITIC": {"neighbour_index": "hnsw", "hnsw": {"m": 2}}}, {},
-     "hnsw.m: Input should be greater than or equal to 4"),
+     "critics.options.H-CRITIC.hnsw.m: Input should be greater than or equal to 4"),
     ({"H-CRITIC": {"neighbour_index": "hnsw", "hnsw": {"ef_search": 0}}}, {},
-     "hnsw.ef_search: Input should be greater"),
-    ({"H-CRITIC": {"neighbour_index": "hnsw", "hnsw": {"efsearch": 64}}}, {}, "hnsw.efsearch: unknown field"),
+     "critics.options.H-CRITIC.hnsw.ef_search: Input should be greater"),
+    ({"H-CRITIC": {"neighbour_index": "hnsw", "hnsw": {"efsearch": 64}}}, {},
+     "critics.options.H-CRITIC.hnsw.efsearch: unknown field"),
     ({"H-CRITIC-R": {"neighbour_index": "hnsw", "hnsw": {"ef_search": 30}}}, {"k": 40},
      "critics.options.H-CRITIC-R.hnsw.ef_search: must be at least k (40) (the neighbours it returns), got 30"),
 ])

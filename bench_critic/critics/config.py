@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import Field, SerializeAsAny, field_validator, model_validator
+from pydantic import Field, SerializeAsAny, ValidationError, field_validator, model_validator
 
 from bench_critic.config_base import MAX_COUNT, FieldError, PositiveInt, Strict
 from bench_critic.critics.options import LocalGPOptions
@@ -46,8 +46,21 @@ class CriticsConfig(Strict):
             if isinstance(o, CriticOptions):
                 return o
             if o is not None and not isinstance(o, dict):
-                raise ValueError(f"options.{name}: expected a mapping of the critic's settings, got {o!r}")
-            return CRITICS.validate_config({**(o or {}), "name": name})  # the key names the critic
+                raise FieldError(name, f"expected a mapping of the critic's settings, got {o!r}")
+            try:
+                return CRITICS.validate_config({**(o or {}), "name": name})  # the key names the critic
+            except ValidationError as err:  # named under the critic's key, not under options itself
+                first = err.errors()[0]
+                cause = (first.get("ctx") or {}).get("error")  # the options model's own FieldError, if any
+                inner = cause.field if isinstance(cause, FieldError) else ()
+                where = ".".join(str(p) for p in (*first["loc"], *inner))
+                got = first.get("input")
+                shown = ("" if inner or isinstance(got, (dict, list)) or first["type"] == "missing"
+                         else f" (got {got!r})")
+                more = f" (and {err.error_count() - 1} more)" if err.error_count() > 1 else ""
+                msg = ("unknown field (check its spelling against the schema)" if first["type"] == "extra_forbidden"
+                       else str(cause) if inner else first["msg"])
+                raise FieldError(f"{name}.{where}" if where else name, f"{msg}{shown}{more}") from None
 
         return {name: one(name, o) for name, o in v.items()}
 
