@@ -304,7 +304,7 @@ def test_report_rebuilds_the_study_byte_identically_from_its_tables(tmp_path):
     assert "critics on Algorithm 1's 200 samples (n in [1, 5], n_h = 8)" in text and "0.25 samples per" in text
     assert "Planned steps 10-21, paths 40-51 mm" in text
     assert "Resampling whole goals instead of plans (6 goals;" in text
-    assert "| planned_steps | " in text and "| TOY:sum_mm | steps | 12 |" in text
+    assert "| planned_steps | " in text and "| TOY:sum_mm \\| steps | 12 |" in text
     d = detectable_spearman(12)
     assert f"With 12 independent plans a Spearman needs |rho| >= {d['critical_abs_rho']:.2f}" in text
     assert "## What 12 plans can and cannot decide" in text

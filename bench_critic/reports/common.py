@@ -64,3 +64,8 @@ def fmt_number(x: float, digits: int = 1) -> str:
 def fmt_interval(lo: float, hi: float, digits: int = 1) -> str:
     """``[lo, hi]`` with ``digits`` decimals, "NA" unless both ends are finite."""
     return f"[{lo:.{digits}f}, {hi:.{digits}f}]" if np.isfinite(lo) and np.isfinite(hi) else "NA"
+
+
+def md_cell(text) -> str:
+    """``text`` for a markdown table cell, its pipes escaped (``CRITIC:sum_mm | steps`` stays one cell)."""
+    return str(text).replace("|", "\\|")

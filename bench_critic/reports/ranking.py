@@ -18,7 +18,7 @@ import pandas as pd
 from scipy.stats import spearmanr
 
 from bench_critic.models.classifier import roc_auc
-from bench_critic.reports.common import fmt_interval, fmt_number, report_header, write_report
+from bench_critic.reports.common import fmt_interval, fmt_number, md_cell, report_header, write_report
 from bench_critic.reports.edge_calibration import edge_calibration_markdown, edge_calibration_table
 from bench_critic.reports.latex import write_report_table
 from bench_critic.tracking.rundir import read_manifest
@@ -71,7 +71,14 @@ def _statistics(values: np.ndarray, n: np.ndarray, k: np.ndarray, rmse: np.ndarr
     auc = roc_auc(np.concatenate([values, values]), np.repeat([True, False], len(values)), np.concatenate([n - k, k]))
     if len(values) < 3:
         return auc, float("nan"), float("nan")
-    return auc, float(spearmanr(values, k / n).statistic), float(spearmanr(values, rmse).statistic)
+    return auc, _spearman(values, k / n), _spearman(values, rmse)
+
+
+def _spearman(a: np.ndarray, b: np.ndarray) -> float:
+    """Spearman's rho; NaN where either side is constant (undefined: what spearmanr returns, without its warning)."""
+    if np.ptp(a) == 0 or np.ptp(b) == 0:
+        return float("nan")
+    return float(spearmanr(a, b).statistic)
 
 
 def ranking_table(plans: pd.DataFrame, rollouts: pd.DataFrame, scores: pd.DataFrame, resamples: int = 2000,
@@ -95,8 +102,9 @@ def ranking_table(plans: pd.DataFrame, rollouts: pd.DataFrame, scores: pd.DataFr
         row = {"score": BASELINES.get(col, col), "plans": int(ok.sum()), **dict(zip(names, est, strict=True))}
         if ok.sum() > 2:
             boot = np.array([_statistics(values[p][ok[p]], n[p][ok[p]], k[p][ok[p]], rmse[p][ok[p]]) for p in picks])
-            for j, name in enumerate(names):
-                lo, hi = np.nanquantile(boot[:, j], [alpha / 2, 1 - alpha / 2])
+            for j, name in enumerate(names):  # a statistic no resample defines (all NaN) has no interval
+                column = boot[:, j][~np.isnan(boot[:, j])]
+                lo, hi = np.quantile(column, [alpha / 2, 1 - alpha / 2]) if len(column) else (np.nan, np.nan)
                 row[f"{name}_low"], row[f"{name}_high"] = float(lo), float(hi)
         rows.append(row)
     return pd.DataFrame(rows)
@@ -123,7 +131,7 @@ def write_ranking_report(run_dir: str | Path) -> str:
     for r in table.to_dict("records"):
         cells = [f"{fmt_number(r[m], 2)} {fmt_interval(r.get(m + '_low', np.nan), r.get(m + '_high', np.nan), 2)}"
                  for m in ("auc_failure", "spearman_success_rate", "spearman_rmse")]
-        lines.append(f"| {r['score']} | {r['plans']} | " + " | ".join(cells) + " |")
+        lines.append(f"| {md_cell(r['score'])} | {r['plans']} | " + " | ".join(cells) + " |")
     lines += ["", "Scores: `CRITIC:sum_mm` is the critic's predicted error summed over the plan's segments, `mean_mm` "
               "its mean over segments (the paper's moving average at the plan's end), `weighted_mm` the mean "
               "weighted by each segment's steps; `| steps` marks a score with the planned steps partialled out "

@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from bench_critic.real.plan_scoring import OUTCOMES
+from bench_critic.reports.common import md_cell
 from bench_critic.reports.studies import sources_table, study_header
 from bench_critic.tracking.atomic import atomic_write_text, read_json_object
 
@@ -51,7 +52,7 @@ def ranking_markdown(ranking: pd.DataFrame, rows: list[str]) -> list[str]:
         for outcome, stat in RANKING_COLUMNS:
             r = d[(d["outcome"] == outcome) & (d["statistic"] == stat)]
             cells.append(fmt(*r.iloc[0][["estimate", "low", "high"]]) if len(r) else "--")
-        lines.append(f"| {s} | {int(d['plans'].iloc[0])} | " + " | ".join(cells) + " |")
+        lines.append(f"| {md_cell(s)} | {int(d['plans'].iloc[0])} | " + " | ".join(cells) + " |")
     return lines
 
 
@@ -125,7 +126,7 @@ def _ranking(m: dict, ranking: pd.DataFrame, clustered: pd.DataFrame) -> list[st
               "| score | " + " | ".join(OUTCOMES) + " |", "|---|" + "---|" * len(OUTCOMES)]
     for s in dict.fromkeys(c["score"]):
         d = c[c["score"] == s].set_index("outcome")
-        lines.append(f"| {s} | " + " | ".join(fmt(*d.loc[o, ["spearman", "spearman_low", "spearman_high"]])
+        lines.append(f"| {md_cell(s)} | " + " | ".join(fmt(*d.loc[o, ["spearman", "spearman_low", "spearman_high"]])
                                             for o in OUTCOMES) + " |")
     spear = ranking[ranking["statistic"] == "spearman"]
     excl = spear[(spear["low"] > 0) | (spear["high"] < 0)]
