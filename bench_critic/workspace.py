@@ -9,6 +9,7 @@ visited region from a dataset (``reports/workspace.py``), which import no planni
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -66,9 +67,13 @@ class Workspace:
     def cell_centres(self) -> np.ndarray:
         return cell_centres(self.x0, self.y0, self.cell_mm, self.mask)
 
+    @cached_property
+    def _centres(self) -> np.ndarray:  # found once: a planner samples every round
+        return self.cell_centres()
+
     def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
         """``n`` positions uniform over the valid cells."""
-        centres = self.cell_centres()
+        centres = self._centres
         pick = centres[rng.integers(len(centres), size=n)]
         return pick + (rng.random((n, 2)) - 0.5) * self.cell_mm
 

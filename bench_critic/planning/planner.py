@@ -204,13 +204,10 @@ class Planner:
         # the tree can leave the band; edges from nodes outside it keep the band's clearance, as always.
         gap = float(obstacle_clearance(problem.obstacles, problem.start[None, :2])[0]) if problem.obstacles else np.inf
         self._band_start = not problem.strict_start and gap < problem.clearance_mm
-        # Workspace.sample's cell centres, found once (it finds them per call: a scan of the grid per round).
-        self._centres = problem.workspace.cell_centres()
 
     # ------------------------------------------------------------------ helpers
     def _goal_gap(self, xy) -> np.ndarray:
-        d = np.asarray(xy, dtype=float) - self.problem.goal_center  # problem.goal_distance's norm, without its overhead
-        return np.maximum(np.sqrt((d * d).sum(axis=-1)) - self.problem.goal_radius, 0.0)
+        return np.maximum(self.problem.goal_distance(xy) - self.problem.goal_radius, 0.0)
 
     def _valid_positions(self, xy: np.ndarray) -> np.ndarray:
         """``problem.valid_positions(xy)`` for (N, 2) positions: in the workspace and keeping the clearance from
@@ -289,9 +286,8 @@ class Planner:
             r = p.goal_radius * np.sqrt(rng.random(ng))
             a = rng.uniform(0.0, 2 * np.pi, ng)
             out[goal, :2] = p.goal_center + r[:, None] * np.stack([np.cos(a), np.sin(a)], axis=1)
-        if ng < m:  # Workspace.sample, draw for draw, on the centres found once
-            pick = self._centres[rng.integers(len(self._centres), size=m - ng)]
-            out[~goal, :2] = pick + (rng.random((m - ng, 2)) - 0.5) * p.workspace.cell_mm
+        if ng < m:
+            out[~goal, :2] = p.workspace.sample(rng, m - ng)
         if self.dim > 2:
             lo, hi = p.load_range
             out[:, 2:] = rng.uniform(lo, hi, size=(m, self.dim - 2))

@@ -91,7 +91,8 @@ class Problem:
         return self.workspace.contains(xy) & (obstacle_clearance(self.obstacles, xy) >= self.clearance_mm)
 
     def goal_distance(self, xy) -> np.ndarray:
-        return np.linalg.norm(np.asarray(xy, dtype=float) - self.goal_center, axis=-1)
+        d = np.asarray(xy, dtype=float) - self.goal_center  # np.linalg.norm's arithmetic, without its overhead
+        return np.sqrt((d * d).sum(axis=-1))
 
     def in_goal(self, xy, radius: float | None = None) -> np.ndarray:
         return self.goal_distance(xy) <= (self.goal_radius if radius is None else radius)
