@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from bench_critic.evaluation.execution import Trial, replan, replanning_rollout
+from bench_critic.evaluation.execution import Trial, remaining_segments, replan, replanning_rollout
 from bench_critic.evaluation.modes import EXECUTIONS, OpenLoopConfig, ReplanConfig
 from bench_critic.evaluation.rollouts import outcome_of, roll_out
 from bench_critic.experiments.planning import planning_setup
@@ -22,7 +22,9 @@ from bench_critic.planning.planner import Plan, Planner, PlanStats, TreePlannerC
 from bench_critic.planning.problem import Problem, Workspace
 from bench_critic.scenario import ScenarioError
 from bench_critic.seeding import stream
-from bench_critic.tracking.schemas import REPLANS, ROLLOUTS
+from bench_critic.tracking.recording import recording_summary
+from bench_critic.tracking.recording_feedback import particles_entity, replan_entity
+from bench_critic.tracking.schemas import PARTICLES, REPLAN_PATHS, REPLANS, ROLLOUTS
 from bench_critic.tracking.tables import read_table
 
 from conftest import run_in_pool, suite_quick
@@ -60,8 +62,8 @@ def toy_planner(problem: Problem) -> Planner:
     return Planner(problem, Integrator(), make_cost("path_length"), TreePlannerConfig(iterations=800))
 
 
-def toy_replanner(problem, seed, iterations):
-    return toy_planner(problem).solve(seed, iterations)
+def toy_replanner(problem, seed, iterations, warm=None):
+    return toy_planner(problem).solve(seed, iterations, warm=warm)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -99,7 +101,7 @@ def test_on_a_drifting_system_the_open_loop_plan_misses_and_replanning_reaches_t
 def test_a_replan_that_finds_no_plan_ends_the_rollout():
     plan = toy_planner(TOY).solve(0)
 
-    def nothing(problem, seed, iterations):
+    def nothing(problem, seed, iterations, warm=None):
         return Plan(NO_SOLUTION, problem.start[None], np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, dtype=int),
                     np.zeros(0), float("nan"), float("nan"), PlanStats())
 
@@ -166,8 +168,8 @@ def hand_setup(quick_data, quick_model, tmp_path_factory):
                       success_radius=1.5, load_range=loads)
     cost = make_cost("path_length")
 
-    def replanner(p, seed, iterations):
-        return Planner(p, quick_model, cost, TreePlannerConfig(iterations=600), clf).solve(seed, iterations)
+    def replanner(p, seed, iterations, warm=None):
+        return Planner(p, quick_model, cost, TreePlannerConfig(iterations=600), clf).solve(seed, iterations, warm=warm)
 
     plan = replanner(problem, 0, None)
     assert plan.solved and len(plan.actions) > 20, plan.stats.summary()
@@ -192,7 +194,7 @@ def test_the_default_execution_is_open_loop_and_gives_the_very_same_rollouts(qui
 def _suffix_replanner(plan: Plan):
     """A 'replanner' that hands back the rest of ``plan`` (as many of its steps as were executed are cut off)."""
 
-    def rest(problem, seed, iterations):
+    def rest(problem, seed, iterations, warm=None):
         t = len(problem.start_history)
         if t >= len(plan.actions):
             return Plan(NO_SOLUTION, problem.start[None], np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, dtype=int),
@@ -329,9 +331,47 @@ def test_a_replanning_run_stores_one_row_per_replan(quick_cache, quick_data, tmp
     assert (out / "replans.csv").is_file() and (out / "report.md").is_file()
     report = (out / "report.md").read_text()  # the report says how the plans were executed, not "open loop"
     found = int((replans["status"] == "solved").sum())
-    assert "executed with `replan` (iterations 300, k 10, max_replans 2, max_steps 1000: " in report
-    assert f": {len(replans)} replans, {found} of them found a plan;" in report
+    assert ("executed with `replan` (iterations 300, k 10, max_replans 2, max_steps 1000, warm_start True) (" in report)
+    assert f" ({len(replans)} replans, {found} of them found a plan;" in report
     assert "rolled out open loop" not in report and "- Rollouts in the physics engine only" in report
+    # The detail rollout (rollout 0 of plan seed 0) keeps each solved replan's plan for the recording.
+    paths = read_table(out / "replan_paths", REPLAN_PATHS)
+    solved = replans[(replans["rollout"] == 0) & (replans["status"] == "solved")]
+    assert sorted(set(paths["replan"])) == sorted(solved["replan"]) and set(paths["rollout"]) <= {0}
+    for r in solved.itertuples():
+        assert (paths["replan"] == r.replan).sum() == r.planned_steps + 1
+    assert replan_entity(0, "STANDARD", 0, 0) in recording_summary(out / "recording.rrd")["entity_paths"] or \
+        solved.empty
+
+
+def test_variants_execute_and_plan_their_own_way_in_one_run(quick_cache, quick_data, tmp_path):
+    """A variant's own execution (replanning beside open loop) and planner (over particles) in one run: the
+    replanning arm's first plan is the open-loop arm's, so the two are paired on the very same plans."""
+    replanning = {"name": "STANDARD-R", "cost": {"name": "path_length"},
+                  "execution": {"name": "replan", "k": 15, "iterations": 200, "max_replans": 2}}
+    particles = {"name": "PARTICLE", "cost": {"name": "path_length"}, "planner": {"particles": {"count": 20}}}
+    sc = small_run(variants=["STANDARD", replanning, particles])
+    assert sc.planning.replans and sc.planning.execution_for("STANDARD") == OpenLoopConfig()
+    assert sc.planning.execution_for("STANDARD-R") == ReplanConfig(k=15, iterations=200, max_replans=2)
+    out = run_in_pool(sc, tmp_path / "run", quick_cache, workers=1)
+    plans = read_table(out / "plans").set_index("variant")
+    paths = read_table(out / "paths")
+    planned = {v: paths[(paths["variant"] == v) & (paths["kind"] == "plan")][["x_mm", "y_mm"]].to_numpy()
+               for v in ("STANDARD", "STANDARD-R")}
+    np.testing.assert_array_equal(planned["STANDARD"], planned["STANDARD-R"])
+    replans = read_table(out / "replans", REPLANS)
+    assert set(replans["variant"]) <= {"STANDARD-R"} and len(replans) >= 1
+    particle_rows = read_table(out / "particles", PARTICLES)
+    if plans.loc["PARTICLE", "status"] == SOLVED:
+        last = particle_rows[particle_rows["segment"] == particle_rows["segment"].max()]
+        assert len(last) == 20 and last["alive"].mean() >= 0.94
+        assert particles_entity(0, "PARTICLE", 0) in recording_summary(out / "recording.rrd")["entity_paths"]
+    report = (out / "report.md").read_text()
+    by = report.split("and by variant: ", 1)[1].split(") (", 1)[0]
+    assert by.startswith("STANDARD-R with `replan` (") and {"k 15", "iterations 200", "max_replans 2"} <= set(
+        by.split(" (", 1)[1].split(", "))
+    with pytest.raises(ScenarioError, match="STANDARD-R.*execution.k"):
+        small_run(variants=["STANDARD", {**replanning, "execution": {"name": "replan", "k": 0}}])
 
 
 # ---------------------------------------------------------------------- settings
@@ -352,5 +392,33 @@ def test_the_replan_settings_are_kept_in_the_resolved_scenario():
     sc = suite_quick({"planning": {"execution": {"name": "replan", "k": 40}}})
     assert sc.planning.execution == ReplanConfig(k=40) and sc.planning.execution.replans
     assert sc.model_dump(mode="json")["planning"]["execution"] == {"name": "replan", "k": 40, "iterations": None,
-                                                                  "max_replans": 50, "max_steps": 1000}
+                                                                  "max_replans": 50, "max_steps": 1000,
+                                                                  "warm_start": True}
     assert sc.digest() != suite_quick().digest()
+
+
+def test_the_rest_of_a_plan_after_some_steps_cuts_the_segment_under_way():
+    plan = Plan(SOLVED, np.zeros((8, 2)), np.zeros((7, 2)), np.array([[0.1, 0.2], [0.3, 0.4], [0.5, 0.6]]),
+                np.array([3, 3, 1]), np.zeros(3), 0.0, 0.0, PlanStats())
+    for done, want in ((0, [3, 3, 1]), (2, [1, 3, 1]), (3, [3, 1]), (6, [1]), (7, [])):
+        actions, durations = remaining_segments(plan, done)
+        assert durations.tolist() == want and len(actions) == len(want)
+        np.testing.assert_array_equal(actions, plan.segment_actions[3 - len(want):])
+
+
+def test_a_warm_started_replan_keeps_the_rest_of_the_plan_it_replaces():
+    """Where the system did what the model said, the rest of the plan from where it is still reaches the goal: a
+    warm-started replan of one node expansion has it (and is no longer), while one expansion from scratch cannot
+    reach a goal more than one edge away (10 steps of at most 1.41 mm)."""
+    plan = toy_planner(TOY).solve(0)
+    done = 5
+    posed = TOY.from_state(plan.states[done], plan.actions[:done])
+    assert posed.goal_distance(posed.start[:2]) - TOY.goal_radius > 10 * np.sqrt(2)
+    rest = remaining_segments(plan, done)
+    rest_length = float(np.linalg.norm(np.diff(plan.states[done:], axis=0), axis=1).sum())
+    for seed in range(3):
+        warm = toy_planner(posed).solve(seed, 1, warm=rest)
+        assert warm.solved and warm.path_length_mm <= rest_length + 1e-9
+        np.testing.assert_array_equal(warm.states[0], plan.states[done])
+        assert posed.in_goal(warm.states[-1]) and warm.stats.iterations == 1
+        assert not toy_planner(posed).solve(seed, 1).solved

@@ -11,10 +11,10 @@ from the current state). Segment by segment (:func:`replanning_rollout`):
    stream per rollout, ``stream(seed, "rollout_observation", *index, k)``, continued across segments);
 3. stop at a collision, a failure of the hand, the goal reached (within the success radius: ``outcome_of``'s
    rule), ``max_steps`` executed or no replan left;
-4. else plan again from the observed state to the same goal, after the actions executed so far (a history critic
-   sees them), with the variant's planner, cost, critic, classifier and model (the trial's ``replanner``) and
-   ``iterations`` node expansions, seeded by ``stream(seed, "replan", *index, k, j)`` for replan ``j`` = 1, 2, ...;
-   a replan that finds no plan ends the rollout.
+4. else plan again from the observed state to the same goal, after the actions executed so far (a history critic sees
+   them), warm-started (``warm_start``) with the rest of the plan it replaces, with the variant's planner, cost, critic,
+   classifier and model (the trial's ``replanner``) and ``iterations`` node expansions, seeded by ``stream(seed,
+   "replan", *index, k, j)`` for replan ``j`` = 1, 2, ...; a replan that finds no plan ends the rollout.
 
 The rollout's positions and states are the whole trial's; its tracking error is measured against the executed
 concatenation of its plans' segments (each plan's predicted states over the steps it was executed), and it keeps
@@ -40,8 +40,9 @@ from bench_critic.planning.planner import Plan
 from bench_critic.planning.problem import Problem
 from bench_critic.seeding import stream
 
-Replanner = Callable[[Problem, np.random.SeedSequence, int | None], Plan]
-"""``(problem from the observed state, seed, iterations or None) -> Plan``: the variant's planner, built anew."""
+Replanner = Callable[..., Plan]
+"""``(problem from the observed state, seed, iterations or None[, warm=segments]) -> Plan``: the variant's planner,
+built anew; ``warm`` (with ``warm_start``) the rest of the plan it replaces, (segment actions, durations)."""
 Observer = Callable[[np.ndarray, np.ndarray | None], np.ndarray]
 """``(true states of a segment, the observed state it continues from or None) -> observed states``."""
 
@@ -102,6 +103,17 @@ def _seeds(seed: int, index: tuple[int, ...]) -> Callable[[int], np.random.SeedS
     return lambda j: stream(seed, "replan", *index, j)
 
 
+def remaining_segments(plan: Plan, executed: int) -> tuple[np.ndarray, np.ndarray]:
+    """The segments of ``plan`` left after its first ``executed`` steps (actions (S, 2), durations (S,)): the one
+    under way cut to the steps it has left."""
+    ends = np.cumsum(plan.segment_durations)
+    i = int(np.searchsorted(ends, executed, side="right"))
+    durations = np.asarray(plan.segment_durations[i:], dtype=np.int64).copy()
+    if len(durations):
+        durations[0] = ends[i] - executed
+    return np.asarray(plan.segment_actions[i:], dtype=float).reshape(-1, 2), durations
+
+
 def replanning_rollout(system: System, plan: Plan, problem: Problem, config: ReplanConfig, replanner: Replanner,
                        seeds: Callable[[int], np.random.SeedSequence], observer: Observer | None = None,
                        index: int = 0, poses: bool = False) -> Rollout:
@@ -128,9 +140,12 @@ def replanning_rollout(system: System, plan: Plan, problem: Problem, config: Rep
             break
         left -= 1
         j = len(replans) + 1
-        nxt = replanner(problem.from_state(last, np.concatenate(action_parts)), seeds(j), config.iterations)
+        posed = problem.from_state(last, np.concatenate(action_parts))
+        warm = {"warm": remaining_segments(current, len(traj.actions))} if config.warm_start else {}
+        nxt = replanner(posed, seeds(j), config.iterations, **warm)
         replans.append(Replan(j, steps, last.copy(), nxt.status, len(nxt.actions), 0, float(nxt.stats.plan_time_s),
-                              int(nxt.stats.iterations), float(nxt.cost), float(nxt.path_length_mm)))
+                              int(nxt.stats.iterations), float(nxt.cost), float(nxt.path_length_mm),
+                              nxt.states[:, :2].copy() if poses and nxt.solved else None))
         if not nxt.solved:
             break
         current = nxt

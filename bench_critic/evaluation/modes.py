@@ -12,10 +12,11 @@ so that the scenario schema validates ``planning.execution`` without importing t
 
 - ``open_loop`` (the default): every rollout plays the plan's actions without feedback (the paper's execution;
   ``evaluation/rollouts.py``), bit for bit as before modes existed.
-- ``replan``: every rollout executes the first ``k`` steps of its current plan, observes the hand's state, plans
-  again from it to the same goal (``iterations`` node expansions; the variant's cost, critic, classifier and model)
-  and goes on from where the hand is, never resetting it, until the goal is reached, the hand fails, a replan
-  finds no plan, or ``max_steps`` / ``max_replans`` run out (after the last replan its plan plays to its end).
+- ``replan``: every rollout executes the first ``k`` steps of its current plan, observes the hand's state, plans again
+  from it to the same goal (``iterations`` node expansions; the variant's cost, critic, classifier and model;
+  warm-started with the rest of the plan it replaces) and goes on from where the hand is, never resetting it, until the
+  goal is reached, the hand fails, a replan finds no plan, or ``max_steps`` / ``max_replans`` run out (after the last
+  replan its plan plays to its end).
 """
 
 from __future__ import annotations
@@ -58,6 +59,9 @@ class ReplanConfig(ExecutionConfig):
     max_replans: Annotated[int, Field(ge=0, le=MAX_COUNT)] = 50
     # Steps a rollout may execute in all (a default-profile horseshoe plan has 190-520).
     max_steps: PositiveInt = 1000
+    # Seed each replan's tree with the rest of the plan it replaces, propagated from the observed state as far as
+    # it stays valid (the tree planner's warm start; a planner without one plans from scratch).
+    warm_start: bool = True
 
 
 EXECUTIONS: Registry = Registry("execution mode")

@@ -41,6 +41,7 @@ class Replan:
     iterations: int
     cost: float
     path_length_mm: float
+    path: np.ndarray | None = None  # (T + 1, 2) its plan's predicted positions, where the rollout records detail
 
     def row(self) -> dict:
         """The replan as a row of the ``replans`` table (tracking/schemas.py), without the plan's ids."""

@@ -35,20 +35,21 @@ from bench_critic.data.store import Dataset, data_key, split_episodes
 from bench_critic.evaluation.execution import Trial
 from bench_critic.evaluation.modes import EXECUTIONS
 from bench_critic.executors import Executor, Sharing
+from bench_critic.experiments.planning_extras import LARGE, RECORDED, extra_rows, extra_schemas
 from bench_critic.hand.spec import GEOMETRY_NAMES, POSE_NAMES
 from bench_critic.models.fitting import failure_classifier
 from bench_critic.planning.config import YARDSTICK
 from bench_critic.planning.costs import CriticEdges
 from bench_critic.planning.interfaces import make_cost, make_planner
 from bench_critic.planning.layouts import draw_layouts, pose_problem, random_goals
-from bench_critic.planning.planner import Plan
+from bench_critic.planning.planner import Plan, Planner
 from bench_critic.planning.problem import Problem, ProblemError, Workspace
 from bench_critic.planning.reachability import require_reachable
 from bench_critic.scenario import Scenario
 from bench_critic.seeding import generator, stream
 from bench_critic.tracking.atomic import atomic_write_text
 from bench_critic.tracking.rundir import RunDir
-from bench_critic.tracking.schemas import EDGES, HAND_POSES, PATHS, PLANS, REPLANS, ROLLOUTS, SCORES, TREE
+from bench_critic.tracking.schemas import EDGES, HAND_POSES, PATHS, PLANS, ROLLOUTS, SCORES, TREE
 from bench_critic.tracking.tables import read_table, write_table
 
 
@@ -263,8 +264,9 @@ def run_cell(cell: Cell) -> dict[str, list[dict]]:
     plan = planner.solve(stream(sc.seed, "plan", cell.goal, cell.seed))
     planned = time.perf_counter()
 
-    def replanner(posed: Problem, seed, iterations: int | None) -> Plan:  # the variant's planner, from elsewhere
-        return make_planner(planner_cfg, posed, setup.critics.model, cost, setup.classifier).solve(seed, iterations)
+    def replanner(posed: Problem, seed, iterations: int | None, warm=None) -> Plan:  # the variant's, from elsewhere
+        again = make_planner(planner_cfg, posed, setup.critics.model, cost, setup.classifier)
+        return again.solve(seed, iterations, warm=warm) if isinstance(again, Planner) else again.solve(seed, iterations)
 
     ids = {"plan_id": cell.plan_id, "variant": cell.variant, "goal": cell.goal, "plan_seed": cell.seed}
     yard = np.full(len(plan.actions), np.nan)
@@ -291,20 +293,21 @@ def run_cell(cell: Cell) -> dict[str, list[dict]]:
               "u_left": float(plan.actions[t, 0]) if t < len(plan.actions) else nan,
               "u_right": float(plan.actions[t, 1]) if t < len(plan.actions) else nan, "actual_mm": nan}
              for t, (x, y) in enumerate(plan.states[:, :2])] if plan.solved else []
-    rollouts, edges, poses, replans = [], [], [], []
+    rollouts, edges, poses, ran = [], [], [], []
     detail = cell.seed < cfg.detail_plans
     scoring = {name: setup.built[name] for name in cell.score_with}
     if plan.solved:
         trial = Trial(sc.hand, sc.seed, plan, problem, cfg.rollouts, (cell.goal, cell.seed),
                       cfg.detail_rollouts if detail else 0, replanner)
-        for r in EXECUTIONS.get(cfg.execution.name)(cfg.execution, trial):
+        execution = cfg.execution_for(spec.name)
+        ran = EXECUTIONS.get(execution.name)(execution, trial)
+        for r in ran:
             # The model's errors over the plan's segments the rollout ran: once, for the edges table and the paths
             # (not measured for a rollout that replanned: its later steps follow other plans).
             executed = (executed_segments(plan, r.states, setup.critics.model, n_h)
                         if (scoring or yardstick is not None) and not r.replans else None)
             if scoring and executed is not None:
                 edges += executed_edges(plan, r, executed, scoring, n_h, ids)
-            replans += [{**ids, "rollout": r.index, **replan.row()} for replan in r.replans]
             rollouts.append({**ids, "rollout": r.index, "success": r.success, "outcome": r.outcome,
                              "rmse_mm": r.rmse_mm, "final_distance_mm": r.final_distance_mm,
                              "steps_executed": len(r.positions) - 1})
@@ -335,7 +338,7 @@ def run_cell(cell: Cell) -> dict[str, list[dict]]:
                     cell_s=time.perf_counter() - started)
     out = {"plans": [plan_row], "rollouts": rollouts, "paths": paths, "scores": scores, "edges": edges,
            "hand_poses": poses, "tree": tree}
-    return {**out, "replans": replans} if cfg.execution.replans else out
+    return {**out, **extra_rows(sc, ids, plan, ran)}
 
 
 def cells(sc: Scenario, n_goals: int, score_with: tuple[str, ...] = ()) -> list[Cell]:
@@ -364,9 +367,9 @@ def plan_and_record(sc: Scenario, run_dir: RunDir, cache_root: str | Path, execu
     specs = [p.spec(g) for g, p in enumerate(problems)]  # what reports and the recording draw
     atomic_write_text(run_dir.path / "problem.json", json.dumps({"problems": specs}, indent=1))
     todo = cells(sc, len(problems), score_with)
-    replanning = sc.planning.execution.replans
+    extra = extra_schemas(sc)
     out: dict[str, list[dict]] = {"plans": [], "rollouts": [], "paths": [], "scores": [], "edges": [],
-                                  "hand_poses": [], "tree": [], **({"replans": []} if replanning else {})}
+                                  "hand_poses": [], "tree": [], **{s.name: [] for s in extra}}
     with run_dir.stage("plan_and_roll_out"):
         def context() -> CellsContext:  # what the cells plan with travels with their map, not through the cache
             built = time.perf_counter()
@@ -380,10 +383,9 @@ def plan_and_record(sc: Scenario, run_dir: RunDir, cache_root: str | Path, execu
             for k in out:
                 out[k] += res.get(k, [])  # cells stored before the recording's detail existed carry none
     tables = {s.name: s.frame(out[s.name])
-              for s in (PLANS, ROLLOUTS, PATHS, HAND_POSES, TREE, *((SCORES, EDGES) if score_with else ()),
-                        *((REPLANS,) if replanning else ()))}
-    for name, table in tables.items():  # the per-edge and per-node tables are large: parquet only
-        write_table(table, run_dir.path / name, csv=name not in (EDGES.name, TREE.name, HAND_POSES.name))
+              for s in (PLANS, ROLLOUTS, PATHS, HAND_POSES, TREE, *((SCORES, EDGES) if score_with else ()), *extra)}
+    for name, table in tables.items():  # the per-edge, per-node and per-particle tables are large: parquet only
+        write_table(table, run_dir.path / name, csv=name not in (EDGES.name, TREE.name, HAND_POSES.name, *LARGE))
     with run_dir.stage("recording"):
         size = record(run_dir.path)
     run_dir.record(recording_bytes=size)  # whether results/ may commit it (COMMIT_LIMIT_BYTES)
@@ -403,10 +405,10 @@ def record(run_dir: str | Path) -> int:
                          "in the run directory that made it")
     specs = json.loads((run_dir / "problem.json").read_text())["problems"]
     optional = {schema.name: read_table(run_dir / schema.name, schema) if (run_dir / f"{schema.name}.parquet").exists()
-                else None for schema in (HAND_POSES, TREE)}  # runs from before the recording's detail lack them
+                else None for schema in RECORDED}  # where the run has them (older runs lack some)
     written = write_recording(run_dir / "recording.rrd", specs, read_table(run_dir / "plans", PLANS),
-                              read_table(run_dir / "paths", PATHS), hand_poses=optional[HAND_POSES.name],
-                              tree=optional[TREE.name], recording_id=f"{manifest['scenario']}-{manifest['hash']}")
+                              read_table(run_dir / "paths", PATHS), **optional,
+                              recording_id=f"{manifest['scenario']}-{manifest['hash']}")
     return written.stat().st_size
 
 

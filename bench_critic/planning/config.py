@@ -206,6 +206,7 @@ class PlanningConfig(Strict):
             raise ValueError(f"variants must not repeat a name, got {names}")
         for v in self.variants:
             self._variant_planner(v)  # its overrides are valid settings of the scenario's planner
+            self._variant_execution(v)  # and of an execution mode
         if not self.goals and self.random_goals is None:
             raise ValueError("give goals, random_goals or both")
         if self.family is not None and self.family.mouth_offset_deg is not None and not any(
@@ -216,6 +217,28 @@ class PlanningConfig(Strict):
     def planner_for(self, variant: str) -> PlannerConfig:
         """The planner settings the variant named ``variant`` plans with: the scenario's, with its overrides."""
         return self._variant_planner(next(v for v in self.variants if v.name == variant))
+
+    def execution_for(self, variant: str) -> ExecutionConfig:
+        """How the variant named ``variant`` executes its plans: the scenario's execution, or its own."""
+        return self._variant_execution(next(v for v in self.variants if v.name == variant))
+
+    @property
+    def replans(self) -> bool:
+        """Whether any variant's execution plans again on the way (the run then stores its replans)."""
+        return any(self.execution_for(v.name).replans for v in self.variants)
+
+    def _variant_execution(self, v: VariantSpec) -> ExecutionConfig:
+        if not v.execution:
+            return self.execution
+        base = self.execution.model_dump() if v.execution.get("name", self.execution.name) == self.execution.name \
+            else {}
+        try:
+            return EXECUTIONS.validate_config({**base, **v.execution}, default=DEFAULT_EXECUTION)
+        except (ValidationError, ValueError) as err:
+            errors = err.errors(include_url=False) if isinstance(err, ValidationError) else [
+                {"loc": (), "msg": str(err)}]
+            what = "; ".join(f"execution.{'.'.join(map(str, e['loc'])) or '(settings)'}: {e['msg']}" for e in errors)
+            raise ValueError(f"variant {v.name!r}: {what}") from None
 
     def _variant_planner(self, v: VariantSpec) -> PlannerConfig:
         if not v.planner:

@@ -21,9 +21,10 @@ Nothing here imports the hand: planners see only learned models and the data's w
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, ClassVar, Protocol, runtime_checkable
+from typing import Annotated, Any, ClassVar, Literal, Protocol, runtime_checkable
 
 import numpy as np
+from pydantic import Field
 
 from bench_critic.config_base import Strict
 from bench_critic.plan_names import DEFAULT_PLANNER
@@ -82,6 +83,20 @@ class PlannerConfig(Strict):
     name: str
 
 
+class ParticleConfig(Strict):
+    """The tree planner over particles (``planner.particles``, planning/particles.py): ``count`` particles per node,
+    propagated through the learned model's own spread (``spread``: dropout passes, or an ensemble's members); an
+    edge is kept while the share of particles that stayed valid (no collision, no predicted failure) is at least
+    ``min_no_collision``, and a node in the goal disc is a solution once the share of particles inside the disc is
+    at least ``min_success``. The defaults are the authors' robust belief-space planner's (their launch script:
+    100 particles, 0.94, 0.45)."""
+
+    count: Annotated[int, Field(ge=1, le=10_000)] = 100
+    min_no_collision: Annotated[float, Field(ge=0, le=1)] = 0.94
+    min_success: Annotated[float, Field(ge=0, le=1)] = 0.45
+    spread: Literal["dropout", "ensemble"] = "dropout"
+
+
 @runtime_checkable
 class Planner(Protocol):
     def solve(self, seed: int, iterations: int | None = None, time_limit_s: float | None = None) -> Any: ...
@@ -93,7 +108,7 @@ class PlannerClass(Protocol):
 
 
 COSTS: Registry[CostClass] = Registry("cost", builtins=("bench_critic.planning.costs",))
-PLANNERS: Registry[PlannerClass] = Registry("planner", builtins=("bench_critic.planning.planner",
+PLANNERS: Registry[PlannerClass] = Registry("planner", builtins=("bench_critic.planning.particles",
                                                                "bench_critic.planning.ompl_planner"))
 
 

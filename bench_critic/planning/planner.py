@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Generator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Annotated, Literal
 
 import numpy as np
@@ -49,7 +49,7 @@ from bench_critic.config_base import PositiveFloat, PositiveInt
 from bench_critic.plan_names import NO_SOLUTION, SOLVED
 from bench_critic.planning.costs import path_length_mm
 from bench_critic.planning.geometry import obstacle_clearance
-from bench_critic.planning.interfaces import PLANNERS, Branch, Cost, PlannerConfig
+from bench_critic.planning.interfaces import Branch, Cost, ParticleConfig, PlannerConfig
 from bench_critic.planning.problem import Problem
 from bench_critic.planning.tree_batch import (
     EDGE,
@@ -62,7 +62,9 @@ from bench_critic.planning.tree_batch import (
     Candidates,
     ClearanceScreen,
     NearIndex,
+    PlanStats,
     Tree,
+    TreeNodes,
     rank_candidates,
 )
 
@@ -91,6 +93,8 @@ class TreePlannerConfig(PlannerConfig):
     # rollout, checked in one classifier call and their edges costed in one critic call. The budget still
     # counts node expansions. 1: one node per iteration, exactly the unbatched planner's draws and plans.
     nodes_per_iteration: PositiveInt = 1
+    # Plan over particles (planning/particles.py): None plans the model's mean prediction alone, as ever.
+    particles: ParticleConfig | None = None
 
     @model_validator(mode="after")
     def _ordered(self) -> TreePlannerConfig:
@@ -103,44 +107,10 @@ class TreePlannerConfig(PlannerConfig):
         # One node per iteration is the planner as it was before batching: left out, it keeps every existing
         # scenario's hash (and so its runs and results) as it was.
         out = handler(self)
-        if isinstance(out, dict) and self.nodes_per_iteration == 1:
-            out.pop("nodes_per_iteration", None)
+        for key, off in (("nodes_per_iteration", self.nodes_per_iteration == 1), ("particles", self.particles is None)):
+            if isinstance(out, dict) and off:
+                out.pop(key, None)
         return out
-
-
-@dataclass
-class PlanStats:
-    iterations: int = 0  # node expansions
-    rounds: int = 0  # rounds of batched expansion (= iterations with nodes_per_iteration = 1)
-    nodes: int = 0
-    model_calls: int = 0  # batched network steps
-    model_transitions: int = 0
-    classifier_calls: int = 0
-    critic_calls: int = 0  # batched critic calls (edge costs and obstacle inflation)
-    critic_queries: int = 0  # the (x, u, n) queries they asked
-    candidates: int = 0
-    invalid_candidates: int = 0
-    pruned: int = 0
-    solutions: int = 0
-    time_to_first_s: float = float("nan")
-    iteration_to_first: int = -1
-    plan_time_s: float = 0.0
-    # (iteration, s, cost, path length in mm) at each improvement of the best solution
-    best_cost_trace: list[tuple[int, float, float, float]] = field(default_factory=list)
-
-    def summary(self) -> dict:
-        out = {k: v for k, v in self.__dict__.items() if k != "best_cost_trace"}
-        out["nodes_per_s"] = self.nodes / self.plan_time_s if self.plan_time_s > 0 else float("nan")
-        return out
-
-
-@dataclass(frozen=True)
-class TreeNodes:
-    """The search tree a plan came from: each node's position, its parent (-1 for the root) and its cost-to-come."""
-
-    xy: np.ndarray  # (N, 2) mm
-    parent: np.ndarray  # (N,) int64
-    cost: np.ndarray  # (N,)
 
 
 @dataclass
@@ -158,6 +128,7 @@ class Plan:
     path_length_mm: float
     stats: PlanStats
     tree: TreeNodes | None = None
+    particles: np.ndarray | None = None  # (S + 1, N, D) a particle planner's particles at each segment's end
 
     @property
     def solved(self) -> bool:
@@ -177,15 +148,16 @@ class _Search:
     best_node: int = -1
 
 
-@PLANNERS.register("tree", config=TreePlannerConfig,
-                   summary="anytime best-near tree search in the spirit of DIRT (this package)")
 class Planner:
-    """The tree planner over ``dynamics`` (``rollout(states (B, D), actions (B, T, 2)) -> (B, T + 1, D)``).
+    """The tree planner over ``dynamics`` (``rollout(states (B, D), actions (B, T, 2)) -> (B, T + 1, D)``), registered
+    as ``tree`` by planning/particles.py (which builds the particle planner when ``config.particles`` is set).
 
     ``classifier`` (optional) answers ``prob(states, actions)``; ``cost`` is a registered cost (planning/interfaces.py).
     """
 
     def __init__(self, problem: Problem, dynamics, cost: Cost, config: TreePlannerConfig, classifier=None):
+        if config.particles is not None and not hasattr(self, "particle_config"):
+            raise ValueError("planner.particles: plan over particles with ParticlePlanner (or make_planner)")
         self.problem = problem
         self.dynamics = dynamics
         self.cost = cost
@@ -226,9 +198,16 @@ class Planner:
         """New candidates for each of ``nodes`` (a dict node -> Candidates): all drawn, propagated and checked
         together (a generator of the search's calls, see ``search``)."""
         cfg = self.config
-        k, n = cfg.candidates, cfg.candidates * len(nodes)
+        n = cfg.candidates * len(nodes)
         actions = rng.uniform(-1.0, 1.0, size=(n, 2))
         durations = rng.integers(cfg.duration[0], cfg.duration[1] + 1, size=n)
+        return (yield from self._check(tree, nodes, actions, durations, stats))
+
+    def _check(self, tree: Tree, nodes: list[int], actions: np.ndarray, durations: np.ndarray, stats: PlanStats):
+        """The candidates ``actions`` (n, 2) held for ``durations`` (n,) steps, the same number from each of ``nodes``,
+        propagated, checked and ranked together (a dict node -> Candidates)."""
+        cfg, n = self.config, len(actions)
+        k = n // len(nodes)
         owner = np.repeat(np.asarray(nodes, dtype=np.int64), k)  # each candidate's node
         starts = tree.state[owner]
         if cfg.batch:
@@ -316,9 +295,10 @@ class Planner:
 
     # ------------------------------------------------------------------ the loop
     def solve(self, seed: int | np.random.SeedSequence, iterations: int | None = None,
-              time_limit_s: float | None = None) -> Plan:
-        """The best plan within ``iterations`` node expansions (``nodes_per_iteration`` per round)."""
-        calls = self.search(seed, iterations, time_limit_s)
+              time_limit_s: float | None = None, warm: tuple[np.ndarray, np.ndarray] | None = None) -> Plan:
+        """The best plan within ``iterations`` node expansions (``nodes_per_iteration`` per round); ``warm``
+        (segment actions (S, 2), durations (S,)) seeds the tree with that branch from the root first."""
+        calls = self.search(seed, iterations, time_limit_s, warm)
         try:
             call = next(calls)
             while True:  # a lone search makes each call as it asks for it
@@ -327,7 +307,8 @@ class Planner:
             return stop.value
 
     def search(self, seed: int | np.random.SeedSequence, iterations: int | None = None,
-               time_limit_s: float | None = None) -> Generator[Call, object, Plan]:
+               time_limit_s: float | None = None,
+               warm: tuple[np.ndarray, np.ndarray] | None = None) -> Generator[Call, object, Plan]:
         """``solve`` as a generator: it yields each batched call it needs (tree_batch.Call: a model rollout, a
         classifier, critic or cost call, and a ``SYNC`` at the end of every round), is sent back the call's
         result and returns the plan. ``solve`` makes each call at once; planning/lockstep.py gathers the calls of
@@ -337,8 +318,9 @@ class Planner:
         time_limit_s = time_limit_s if time_limit_s is not None else cfg.time_limit_s
         rng = np.random.default_rng(seed)
         stats = PlanStats()
-        tree = Tree(iterations + 1, self.dim, self.cost.n_history)
-        index = NearIndex(np.zeros((iterations + 1, self.dim)))
+        capacity = iterations + 1 + (len(warm[0]) if warm is not None else 0)
+        tree = Tree(capacity, self.dim, self.cost.n_history)
+        index = NearIndex(np.zeros((capacity, self.dim)))
         p = self.problem
         gap0 = float(self._goal_gap(p.start[:2]))
         # The root's past actions (a replan's: those executed before it; at the grasp: none, zeros as ever).
@@ -349,6 +331,17 @@ class Planner:
         cands: dict[int, Candidates] = {}
         search = _Search([None] * cfg.nodes_per_iteration)
         t0 = time.perf_counter()
+        if warm is not None:  # a replan's warm start: the previous plan's rest, from here, as far as it stays valid
+            node = root
+            for action, duration in zip(*warm, strict=True):
+                edge = yield from self._check(tree, [node], np.asarray([action]), np.asarray([duration]), stats)
+                if not edge[node].order:
+                    break
+                n = tree.n
+                yield from self._extend(tree, index, edge, [(0, node, edge[node].order.pop())], 0, search, stats, t0)
+                if tree.n == n or not tree.active[n]:
+                    break  # in the goal disc: a solution (greedy continues from the branch's tip)
+                node = n
         done = 0
         while done < iterations:
             if time_limit_s is not None and time.perf_counter() - t0 > time_limit_s:
@@ -393,7 +386,7 @@ class Planner:
         ends = np.stack([states[-1] for states in edge_states])
         gaps = self._goal_gap(ends[:, :2])
         fs = costs + np.asarray(self.cost.heuristic(gaps), dtype=float)
-        for j, (slot, node, _) in enumerate(picks):  # in slot order: each sees the best solution of those before
+        for j, (slot, node, k) in enumerate(picks):  # in slot order: each sees the best solution of those before
             dur, states, end, edge, edge_length = int(durations[j]), edge_states[j], ends[j], edges[j], lengths[j]
             cost, gap, f = float(costs[j]), float(gaps[j]), float(fs[j])
             if f >= search.best:
@@ -406,7 +399,7 @@ class Planner:
                 values["history"] = np.concatenate([tree.history[node], np.repeat(actions[j][None], dur, 0)])[-n_h:]
             child = tree.add(**values)
             index.points[child] = end * self._metric_weight
-            if gap <= 0.0:  # inside the goal disc: a solution, never extended
+            if self._reached(child, node, k, gap):  # inside the goal disc: a solution, never extended
                 tree.active[child] = False
                 stats.solutions += 1
                 if cost < search.best:
@@ -422,6 +415,10 @@ class Planner:
                 search.greedy[slot] = child
         # A continuation retired by a later slot's solution in the same round is not extended.
         search.greedy = [g if g is not None and tree.active[g] else None for g in search.greedy]
+
+    def _reached(self, child: int, node: int, k: int, gap: float) -> bool:
+        """Whether the new ``child`` (candidate ``k`` of ``node``) is a solution: its end inside the goal disc."""
+        return gap <= 0.0
 
     def _extract(self, tree: Tree, node: int, stats: PlanStats) -> Plan:
         nodes = TreeNodes(tree.state[:tree.n, :2].copy(), tree.parent[:tree.n].copy(), tree.cost[:tree.n].copy())

@@ -4,7 +4,7 @@ round of batched expansion (planning/planner.py) reads and writes them for many 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -56,6 +56,42 @@ def _rollout(dynamics, starts: np.ndarray, actions: np.ndarray, steps: int) -> n
 _RUN = {ROLLOUT: _rollout, POSITIONS: lambda check, xy: check(xy), PROB: lambda classifier, *a: classifier.prob(*a),
         INFLATION: lambda cost, *a: cost.inflation(*a), EDGE: lambda cost, *a: cost.edge(*a),
         SYNC: lambda _, *a: None}
+
+
+@dataclass
+class PlanStats:
+    iterations: int = 0  # node expansions
+    rounds: int = 0  # rounds of batched expansion (= iterations with nodes_per_iteration = 1)
+    nodes: int = 0
+    model_calls: int = 0  # batched network steps
+    model_transitions: int = 0
+    classifier_calls: int = 0
+    critic_calls: int = 0  # batched critic calls (edge costs and obstacle inflation)
+    critic_queries: int = 0  # the (x, u, n) queries they asked
+    candidates: int = 0
+    invalid_candidates: int = 0
+    pruned: int = 0
+    solutions: int = 0
+    time_to_first_s: float = float("nan")
+    iteration_to_first: int = -1
+    plan_time_s: float = 0.0
+    # (iteration, s, cost, path length in mm) at each improvement of the best solution
+    best_cost_trace: list[tuple[int, float, float, float]] = field(default_factory=list)
+
+    def summary(self) -> dict:
+        out = {k: v for k, v in self.__dict__.items() if k != "best_cost_trace"}
+        out["nodes_per_s"] = self.nodes / self.plan_time_s if self.plan_time_s > 0 else float("nan")
+        return out
+
+
+@dataclass(frozen=True)
+class TreeNodes:
+    """The search tree a plan came from: each node's position, its parent (-1 for the root) and its cost-to-come."""
+
+    xy: np.ndarray  # (N, 2) mm
+    parent: np.ndarray  # (N,) int64
+    cost: np.ndarray  # (N,)
+
 
 
 class Tree:

@@ -9,6 +9,7 @@ registered critic is the paper's moving-average cost on that critic. Anything el
       - H-CRITIC
       - {name: H-CRITIC-SUM, cost: {name: accumulated}, critic: H-CRITIC}
       - {name: AUTHORS, cost: {name: length_plus_critic}, critic: H-CRITIC-A, planner: {duration: [10, 30]}}
+      - {name: STANDARD-R40, cost: {name: path_length}, execution: {name: replan, k: 40}}
 
 A variant's ``planner`` overrides some of the scenario's planner settings for its plans alone (the authors' arm
 plans with their 10-30-step edges); the planner itself (``name``) stays the scenario's, and its plans stay paired
@@ -42,6 +43,10 @@ class VariantSpec(Strict):
     critic: str | None = None
     # Planner settings for this variant's plans only, over the scenario's (validated by planning.PlanningConfig).
     planner: dict[str, Any] = {}
+    # How this variant's plans are executed, over the scenario's ``execution`` (the same mode: its settings changed;
+    # another ``name``: that mode with its own settings), e.g. {name: replan, k: 40}: open loop and replanning arms
+    # of one run, paired by plan seed (their first plans are the same plan).
+    execution: dict[str, Any] = {}
 
     @model_validator(mode="before")
     @classmethod
@@ -63,11 +68,13 @@ class VariantSpec(Strict):
     @model_serializer(mode="wrap")
     def _shorthand(self, handler) -> Any:
         full = handler(self)
-        if isinstance(full, dict) and not full.get("planner"):
-            full.pop("planner", None)
+        for key in ("planner", "execution"):
+            if isinstance(full, dict) and not full.get(key):
+                full.pop(key, None)
         try:
             short = expand(self.name)
         except ValueError:
             return full
-        same = full.get("critic") == short["critic"] and full.get("cost") == short["cost"] and not self.planner
+        same = (full.get("critic") == short["critic"] and full.get("cost") == short["cost"] and not self.planner
+                and not self.execution)
         return self.name if same else full

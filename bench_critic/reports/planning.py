@@ -239,14 +239,21 @@ def _planning(manifest: dict, section: str) -> dict:
 
 def _executed(manifest: dict, run_dir: Path) -> str:
     """How the run executed its plans (``planning.execution``): open loop, or with its replans counted."""
-    execution = _planning(manifest, "execution")
-    if execution.get("name", "open_loop") == "open_loop" or not (run_dir / "replans.parquet").is_file():
+    execution = _planning(manifest, "execution") or {"name": "open_loop"}
+    variants = ((manifest.get("resolved") or {}).get("planning") or {}).get("variants") or []
+    own = {v["name"]: v["execution"] for v in variants if isinstance(v, dict) and v.get("execution")}
+    if not (run_dir / "replans.parquet").is_file():
         return OPEN_LOOP
     replans = read_table(run_dir / "replans")
     found = int((replans["status"] == "solved").sum()) if len(replans) else 0
-    settings = ", ".join(f"{k} {v}" for k, v in execution.items() if k != "name")
-    return (f"executed with `{execution['name']}` ({settings}: {len(replans)} replans, {found} of them found a plan; "
-            "the `replans` table has one row per replan)")
+
+    def mode(e: dict) -> str:
+        settings = ", ".join(f"{k} {v}" for k, v in e.items() if k != "name")
+        return f"`{e.get('name', execution['name'])}`" + (f" ({settings})" if settings else "")
+
+    by = "; ".join(f"{name} with {mode(e)}" for name, e in own.items())
+    return (f"executed with {mode(execution)}" + (f", and by variant: {by}" if by else "")
+            + f" ({len(replans)} replans, {found} of them found a plan; the `replans` table has one row per replan)")
 
 
 def write_planning_report(run_dir: str | Path) -> str:

@@ -30,6 +30,8 @@ Entity layout (positions in millimetres in the plane of the fingers, x right, y 
                                                       planner's tree joined to its parent by a straight segment,
                                                       coloured by its cost-to-come (viridis, low = dark); hidden
                                                       by the default blueprint
+    /world/g{goal}/{variant}/seed{s}/rollout{k}/replan, .../particles: a replanning rollout's plans and a particle
+                                                      plan's particles, on ``step`` (tracking/recording_feedback.py)
     /hand                                             static ViewCoordinates RIGHT_HAND_Y_UP
     /hand/g{goal}/{variant}/seed{s}/rollout{k}        a rollout with a recorded pose, in a grid (static
                                                       Transform3D, :func:`hand_offset`): .../palm (a static
@@ -111,6 +113,7 @@ from bench_critic.tracking.recording_blueprint import (
     hand_grid,
     hand_offset,
 )
+from bench_critic.tracking.recording_feedback import log_particles, log_replans
 from bench_critic.tracking.recording_hand import _column, _log_hand, _series
 from bench_critic.tracking.recording_layout import (
     STRIP_MAX_POINTS,
@@ -165,7 +168,7 @@ from bench_critic.tracking.recording_style import (
     variant_color,
 )
 from bench_critic.tracking.recording_tabs import drawn_plans, featured_plans, goal_tabs
-from bench_critic.tracking.schemas import HAND_POSES, PATHS, PLANS, TREE
+from bench_critic.tracking.schemas import HAND_POSES, PARTICLES, PATHS, PLANS, REPLAN_PATHS, REPLANS, TREE
 
 __all__ = [  # the recording's public names, wherever in its modules they live
     "COMMIT_LIMIT_BYTES", "ITERATION_TIMELINE", "OUTCOME_COLORS", "TIMELINE", "TRAIL_TIME_RANGE", "VARIANT_COLORS",
@@ -326,6 +329,18 @@ def _log_tree(rec: rr.RecordingStream, plan: Any, nodes: pd.DataFrame) -> None:
 # Writing: the whole run
 
 
+def _feedback(plans: pd.DataFrame, tables: dict[str, pd.DataFrame | None]) -> dict[str, dict]:
+    """The replans, replan_paths and particles tables (where given), checked and split by plan."""
+    out = {}
+    for schema in (REPLANS, REPLAN_PATHS, PARTICLES):
+        table = tables.get(schema.name)
+        table = schema.empty() if table is None else schema.check(table, "recording input")
+        if unknown := sorted(set(table["plan_id"]) - set(plans["plan_id"]))[:5]:
+            raise ValueError(f"{schema.name} refer to plans {unknown} that the plans table lacks")
+        out[schema.name] = dict(tuple(table.groupby("plan_id", sort=False)))
+    return out
+
+
 def _checked(problems: list[dict[str, Any]], plans: pd.DataFrame, paths: pd.DataFrame,
              hand_poses: pd.DataFrame | None, tree: pd.DataFrame | None) -> tuple[pd.DataFrame, ...]:
     plans = PLANS.check(plans, "recording input")
@@ -348,7 +363,8 @@ def _checked(problems: list[dict[str, Any]], plans: pd.DataFrame, paths: pd.Data
 
 
 def _log_all(rec: rr.RecordingStream, problems: list[dict[str, Any]], plans: pd.DataFrame, paths: pd.DataFrame,
-             hand_poses: pd.DataFrame, tree: pd.DataFrame, featured: set[str], tabs: list[GoalTab]) -> None:
+             hand_poses: pd.DataFrame, tree: pd.DataFrame, featured: set[str], tabs: list[GoalTab],
+             feedback: dict[str, dict]) -> None:
     variants = list(dict.fromkeys(plans["variant"]))
     colors = {v: variant_color(i) for i, v in enumerate(variants)}
     rec.log("/legend", rr.TextDocument(legend_text(variants), media_type=rr.MediaType.MARKDOWN), static=True,
@@ -369,6 +385,10 @@ def _log_all(rec: rr.RecordingStream, problems: list[dict[str, Any]], plans: pd.
         _log_rollouts(rec, plan, rollouts)
         if plan.plan_id in tree_by:
             _log_tree(rec, plan, tree_by[plan.plan_id])
+        if plan.plan_id in feedback[REPLAN_PATHS.name]:
+            log_replans(rec, plan, feedback[REPLANS.name][plan.plan_id], feedback[REPLAN_PATHS.name][plan.plan_id])
+        if plan.plan_id in feedback[PARTICLES.name]:
+            log_particles(rec, plan, feedback[PARTICLES.name][plan.plan_id])
         for k, pose_rows in poses_by.get(plan.plan_id, pd.DataFrame(columns=["rollout"])).groupby("rollout",
                                                                                                    sort=True):
             r_rows = rollouts[rollouts["rollout"] == k]
@@ -379,13 +399,15 @@ def _log_all(rec: rr.RecordingStream, problems: list[dict[str, Any]], plans: pd.
 
 def write_recording(path: str | Path, problems: list[dict[str, Any]], plans: pd.DataFrame, paths: pd.DataFrame,
                     hand_poses: pd.DataFrame | None = None, tree: pd.DataFrame | None = None,
-                    application_id: str = "bench-critic", recording_id: str | None = None) -> Path:
+                    application_id: str = "bench-critic", recording_id: str | None = None,
+                    **feedback: pd.DataFrame | None) -> Path:
     """Write the run's Rerun recording to ``path`` atomically and return ``path``.
 
     ``problems`` holds one dict per planning problem, ``plans`` one row per plan and ``paths`` one row per step of a
     planned or rolled-out path; ``hand_poses`` and ``tree`` (optional: runs stored before them lack them) the poses
     of the rollouts with detail and the trees of the plans with detail (see the module docstring for the layout),
-    each checked against its schema in :mod:`bench_critic.tracking.schemas`. Bad input raises ``ValueError`` and
+    each checked against its schema in :mod:`bench_critic.tracking.schemas`; so are ``replans``, ``replan_paths``
+    and ``particles`` (keyword arguments, where the run stores them). Bad input raises ``ValueError`` and
     leaves ``path`` untouched; so does any other failure.
     """
 
@@ -398,10 +420,13 @@ def write_recording(path: str | Path, problems: list[dict[str, Any]], plans: pd.
             # Thread-local strict mode: Rerun otherwise turns bad input into warnings and logs nothing.
             with catch_and_log_exceptions("bench_critic.tracking.recording", strict=True):
                 plans_, paths_, poses_, tree_ = _checked(problems, plans, paths, hand_poses, tree)
+                if unknown := sorted(set(feedback) - {REPLANS.name, REPLAN_PATHS.name, PARTICLES.name}):
+                    raise ValueError(f"write_recording: unknown tables {unknown}")
+                extra = _feedback(plans_, feedback)
                 featured = featured_plans(plans_, poses_, tree_)
                 tabs = goal_tabs(problems, plans_, paths_, poses_, tree_, featured)
                 rec.send_blueprint(default_blueprint(tabs), make_active=True, make_default=True)
-                _log_all(rec, problems, plans_, paths_, poses_, tree_, featured, tabs)
+                _log_all(rec, problems, plans_, paths_, poses_, tree_, featured, tabs, extra)
             rec.flush()
         finally:
             rec.disconnect()  # writes the footer and closes the file, also on failure (the file is then removed)

@@ -199,6 +199,20 @@ table): its index in the rollout (1, 2, ...; 0 is the plan in the plans table), 
 (observed) state it planned from, its plan's status, steps and the steps of it executed, its planning time,
 iterations, cost and planned length (NaN without a plan)."""
 
+REPLAN_PATHS = TableSchema("replan_paths", _columns(
+    *_PLAN_IDS, ("rollout", "int64"), ("replan", "int64"), ("step", "int64"), ("x_mm", "float64"),
+    ("y_mm", "float64")))
+"""One row per step of the plan a replan made, for the rollouts with detail (``planning.detail_rollouts`` of the
+first ``planning.detail_plans`` plans): ``step`` counts from the replan's start (the rollout had executed the
+replans table's ``step`` steps then); what the recording draws appearing at the step it was made."""
+
+PARTICLES = TableSchema("particles", _columns(
+    *_PLAN_IDS, ("segment", "int64"), ("step", "int64"), ("particle", "int64"), ("x_mm", "float64"),
+    ("y_mm", "float64"), ("alive", "bool")))
+"""One row per particle at each segment's end of a plan from the particle planner (``planner.particles``):
+``segment`` 0 is the start, ``step`` the plan's step there; a dead particle (its first invalid step already taken)
+keeps NaN positions. At the last segment the share alive inside the goal disc is the plan's success estimate."""
+
 PATHS = TableSchema("paths", _columns(
     *_PLAN_IDS, ("kind", "str", PATH_KINDS), ("rollout", "int64"), ("step", "int64"), ("x_mm", "float64"),
     ("y_mm", "float64"), ("critic", "float64"), ("outcome", "str", ("", *OUTCOMES)),
