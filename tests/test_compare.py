@@ -3,6 +3,8 @@ are the runs' own."""
 
 from __future__ import annotations
 
+import json
+
 import pandas as pd
 import pytest
 
@@ -43,3 +45,28 @@ def test_the_command_writes_the_table_and_a_leaderboard(tmp_path, capsys):
     assert len(read_table(tmp_path / "comparison")) == 9
     assert main(["compare", str(tmp_path / "nothing"), "--out", str(tmp_path / "x")]) == 1
     assert "no finished planning run" in capsys.readouterr().err
+
+
+def test_the_leaderboard_says_what_each_run_cost(tmp_path):
+    from bench_critic.reports.costs import costs_markdown, run_costs
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "manifest.json").write_text(json.dumps({
+        "kind": "planning", "host": {"cpu": "AMD EPYC", "cores": 2}, "stages": {"prepare": 30.0, "plan": 570.0},
+        "resources": {"plan": {"cells_cpu_s": 1000.0, "worker_peak_rss_mb": 812.4}},
+        "driver": {"cpu_s": 40.0, "peak_rss_mb": 1500.0}}))
+    pd.DataFrame({"plan_id": ["a", "b"], "cell_s": [60.0, 120.0]}).to_parquet(run / "plans.parquet")
+    (run / "report.md").write_text("not a table")  # reports and figures are not counted
+    old = tmp_path / "old"
+    old.mkdir()
+    (old / "manifest.json").write_text(json.dumps({"kind": "model_data_sweep", "host": "vm", "stages": {"a": 6.0}}))
+    costs = run_costs([run, old, tmp_path / "nothing"]).set_index("kind")
+    assert list(costs.index) == ["planning", "model_data_sweep"]  # a directory without a manifest is left out
+    p = costs.loc["planning"]
+    assert (p["wall_s"], p["cell_worker_s"], p["worker_peak_rss_mb"], p["driver_peak_rss_mb"]) == (600, 180, 812.4,
+                                                                                                   1500)
+    assert p["files"] == 1 and p["bytes"] == (run / "plans.parquet").stat().st_size
+    text = "\n".join(costs_markdown(run_costs([run, old])))
+    assert "| AMD EPYC, 2 cores | 10.0 | 3.0 | 812 | 1,500 |" in text
+    assert "| model_data_sweep | vm | 0.1 | -- | not recorded | not recorded | 0.0 (0) |" in text

@@ -20,6 +20,7 @@ import pandas as pd
 
 from bench_critic.plan_names import DEFAULT_PLANNER, SOLVED, STANDARD, shorthand
 from bench_critic.reports.common import fmt_interval, fmt_number
+from bench_critic.reports.costs import costs_markdown, run_costs
 from bench_critic.reports.intervals import bootstrap_mean_ci
 from bench_critic.reports.planning_stats import paired_comparison
 from bench_critic.tracking.atomic import atomic_write_text
@@ -163,5 +164,6 @@ def write_comparison(run_dirs, out: str | Path, command: str) -> pd.DataFrame:
         raise ValueError("no finished planning run among the directories given" +
                          "".join(f"; {s}" for s in skipped[:3]))
     write_table(table, out / "comparison")
-    atomic_write_text(out / "README.md", leaderboard(table, skipped, command) + "\n")
+    costs = "\n".join(costs_markdown(run_costs(run_dirs)))
+    atomic_write_text(out / "README.md", leaderboard(table, skipped, command) + "\n" + costs)
     return table

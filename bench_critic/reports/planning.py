@@ -25,6 +25,7 @@ from bench_critic.reports.family import (
     layout_differences,
     layouts_of,
 )
+from bench_critic.reports.feedback import feedback_grid, feedback_markdown, feedback_tables, particle_promises
 from bench_critic.reports.latex import write_latex, write_report_table
 from bench_critic.reports.planning_figures import anytime_figure, plans_figure, success_figure
 from bench_critic.reports.planning_stats import (
@@ -256,6 +257,27 @@ def _executed(manifest: dict, run_dir: Path) -> str:
             + f" ({len(replans)} replans, {found} of them found a plan; the `replans` table has one row per replan)")
 
 
+def _feedback_lines(manifest: dict, run_dir: Path, plans, rollouts, problems: dict[int, dict]) -> list[str]:
+    """The section on open loop against feedback (reports/feedback.py), where some arm runs in more than one mode;
+    its tables beside the report (feedback_success, feedback_critic, feedback_effect, particle_promises)."""
+    grid = feedback_grid(manifest.get("resolved") or {})
+    if grid.empty:
+        return []
+    optional = {name: read_table(run_dir / name) if (run_dir / f"{name}.parquet").is_file() else None
+                for name in ("replans", "particles")}
+    tables = feedback_tables(grid, plans, rollouts, optional["replans"],
+                             float(_planning(manifest, "family").get("margin_pts", MARGIN_PTS)),
+                             int(manifest.get("seed", 0)))
+    promises = None
+    if optional["particles"] is not None:
+        promises = particle_promises(plans, rollouts, optional["particles"], problems)
+        write_report_table(promises, run_dir / "particle_promises")
+    for name, table in (("feedback_success", tables["success"]), ("feedback_critic", tables["critic"]),
+                        ("feedback_effect", tables["feedback"])):
+        write_report_table(table, run_dir / name)
+    return feedback_markdown(tables, promises)
+
+
 def write_planning_report(run_dir: str | Path) -> str:
     """Write summary, paired, table1.md/.csv/.tex, plans, success and anytime figures (.png/.pdf) and report.md into
     ``run_dir``; return the markdown."""
@@ -292,6 +314,7 @@ def write_planning_report(run_dir: str | Path) -> str:
         write_report_table(family, run_dir / "family")
         write_report_table(per_layout, run_dir / "family_layouts")
         family_lines = family_markdown(family, per_layout)
+    family_lines += _feedback_lines(manifest, run_dir, plans, rollouts, problems)
     lines += [f"{len(plans)} plans ({int((plans['status'] == 'solved').sum())} solved) over "
               f"{summary['goal'].nunique()} goals and {summary['variant'].nunique()} variants; "
               f"{rollouts['plan_id'].nunique()} plans were {executed} on the simulated hand "
