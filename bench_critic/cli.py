@@ -141,6 +141,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from bench_critic.data.store import Collector, reusing
     from bench_critic.evaluation.instrument import measure, read_instrument, write_instrument
     from bench_critic.experiments import get_kind
+    from bench_critic.tracking.reuse import reused_cells
     from bench_critic.tracking.rundir import RunDir
 
     sc = _load(args)
@@ -154,6 +155,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
                             f"recorded data: {data_only}")
     out = _out_dir(args.out)
     resume = _resume_target(sc, out) if args.resume else None  # another scenario's run is refused before any work
+    donor = reused_cells(args.reuse_cells, sc)  # and so is a donor it cannot take from (ScenarioError)
     progress = Progress(not args.no_progress)
     executor_kind, workers, executor = _executor(args, sc)
     run_dir = None
@@ -171,6 +173,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             print(f"resuming {run_dir.path}", file=sys.stderr)
         else:
             run_dir = RunDir.create(sc, _command(args), out)
+        run_dir.donor = donor
         run_dir.manifest["stages"].setdefault("collect", collected_s)
         run_dir.record(execution={"executor": executor_kind, "workers": workers}, overrides=list(args.set))
         if read_instrument(run_dir.path) is None:  # the system under test, measured beside every result
@@ -346,6 +349,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="continue an interrupted run (--out DIR, or the newest unfinished one) without redoing "
                         "finished cells, or start it where it was stopped before its directory existed (the data "
                         "collected so far come from the cache); give the same --profile, --hand and --set")
+    p.add_argument("--reuse-cells", default=None, metavar="RUN_DIR",
+                   help="take the finished cells of another run of this study (a planning run whose scenario differs "
+                        "only in planning.seeds and planning.variants, made on this CPU with these packages): a "
+                        "study grown to more seeds or arms computes only its new cells")
     p = sub.add_parser("report", help="rebuild the reports of finished runs from their stored tables")
     p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR", help="finished run directories (e.g. results/*/default)")
     p.add_argument("--out", default=None, help="build the reports there (one sub-directory per run when several)")

@@ -19,9 +19,10 @@ planning:
     - {name: CRITIC-R40, cost: {name: moving_average}, critic: CRITIC,
        execution: {name: replan, k: 40, iterations: 300}}
     - {name: PARTICLE, cost: {name: path_length}, planner: {particles: {count: 100}}}
-  # Twenty plan seeds: what fits an hour on 2 cores with the replanning arms (a replanning cell costs ~3x an
-  # open-loop one); the report says how many pairs each verdict would need.
-  seeds: 20
+  # Fifty plan seeds (the pairs the study asks for): ~15,500 worker-seconds, 2.2 h on 2 cores (a replanning cell
+  # costs ~3x an open-loop one). The committed run grew from a 20-seed run with `run --reuse-cells`, which
+  # computed the 30 new seeds only (docs/guide.md, "Growing a study").
+  seeds: 50
   rollouts: 10
 profiles:
   quick:

@@ -35,6 +35,7 @@ class RunDir:
 
     def __init__(self, path: Path, scenario: Scenario, command: str):
         self.path = path
+        self.donor = None  # a run whose finished cells this one adopts (tracking/reuse.py: Donor)
         self.manifest = {
             "scenario": scenario.name,
             "kind": scenario.kind,
@@ -70,6 +71,7 @@ class RunDir:
         old = _same_scenario(path, read_manifest(path), scenario)
         run = cls.__new__(cls)
         run.path = path
+        run.donor = None
         run.manifest = {**old, **provenance(), "status": "running", "command": command,
                         "resumed_utc": [*old.get("resumed_utc", []), _utc()]}
         _remove_temporaries(path)  # what a killed writer left half-written
@@ -89,6 +91,13 @@ class RunDir:
         store.mkdir(parents=True, exist_ok=True)
         files = [store / f"{i:05d}.json" for i in range(len(cells))]
         stored = [_read_cell(f, k) for f, k in zip(files, keys, strict=True)]
+        if self.donor is not None:  # what another run of the study computed: copied in, as if computed here
+            for i, (f, k) in enumerate(zip(files, keys, strict=True)):
+                text = self.donor.take(name, k, self.manifest) if stored[i] is None else None
+                if text is not None:
+                    atomic_write_text(f, text)
+                    stored[i] = _read_cell(f, k)
+            self.manifest["adopted"] = self.donor.record()
         results: list = [None if s is None else s["result"] for s in stored]
         used = [_cost(s) for s in stored if s is not None]  # what the reused cells cost when they ran
         todo = [i for i, s in enumerate(stored) if s is None]
