@@ -5,7 +5,7 @@
 # particle planner (100 particles through the model's dropout, the authors' 0.94 / 0.45 thresholds) plans with
 # the path-length cost and runs open loop.
 name: feedback_horseshoe
-description: Open loop against replanning every 40 steps on the Fig. 4 horseshoe (STANDARD, H-CRITIC, CRITIC), and the particle planner.
+description: Open loop against replanning every 40 steps on the Fig. 4 horseshoe (STANDARD, H-CRITIC, CRITIC), against open loop searching as long, and the particle planner.
 kind: planning
 extends: horseshoe.yaml
 planning:
@@ -19,9 +19,14 @@ planning:
     - {name: CRITIC-R40, cost: {name: moving_average}, critic: CRITIC,
        execution: {name: replan, k: 40, iterations: 300}}
     - {name: PARTICLE, cost: {name: path_length}, planner: {particles: {count: 100}}}
-  # Fifty plan seeds (the pairs the study asks for): ~15,500 worker-seconds, 2.2 h on 2 cores (a replanning cell
-  # costs ~3x an open-loop one). The committed run grew from a 20-seed run with `run --reuse-cells`, which
-  # computed the 30 new seeds only (docs/guide.md, "Growing a study").
+    # Feedback against searching longer: open loop with the iterations a replanning execution spends in all (its
+    # first plan's 4,000 and its replans', 1,326 for STANDARD-R40 and 1,598 for H-CRITIC-R40 in the 20-seed run),
+    # so that both modes plan equally long per execution; paired by seed with the 4,000-iteration arms.
+    - {name: STANDARD-EQ40, cost: {name: path_length}, planner: {iterations: 5300}}
+    - {name: H-CRITIC-EQ40, cost: {name: moving_average}, critic: H-CRITIC, planner: {iterations: 5600}}
+  # Fifty plan seeds (the pairs the study asks for): ~18,000 worker-seconds, 2.5 h on 2 cores (a replanning cell
+  # costs ~3x an open-loop one). The committed run grew with `run --reuse-cells` (docs/guide.md, "Growing a
+  # study"): from a 20-seed run of the first seven arms to 50 seeds, then from that run with the two longer searches.
   seeds: 50
   rollouts: 10
 profiles:

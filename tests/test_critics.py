@@ -143,9 +143,10 @@ def test_unknown_critic_names_the_valid_ones(context):
         make_critic("H_CRITIC", context)
 
 
-def test_critic_sweep_quick_end_to_end(tmp_path):
+def test_critic_sweep_quick_end_to_end(tmp_path, quick_cache, quick_data):
+    # The suite's quick data (the same data key): the session's cache holds them, so the run collects nothing.
     res = bench_critic("run", str(SCENARIOS / "critic_data_sweep.yaml"), "--profile", "quick", "--workers", "2",
-                       "--no-progress", "--cache-dir", "cache", "--out", "run", cwd=tmp_path)
+                       "--no-progress", "--cache-dir", str(quick_cache), "--out", "run", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     table = read_table(tmp_path / "run" / "critic_sweep")
     # 2 fractions x 2 seeds x 3 study critics + the other registered critics in the calibration cell, 6 metrics

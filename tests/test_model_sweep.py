@@ -9,9 +9,10 @@ from conftest import SCENARIOS
 from test_cli_collect import bench_critic
 
 
-def test_model_sweep_quick_end_to_end_and_report_rebuild(tmp_path):
+def test_model_sweep_quick_end_to_end_and_report_rebuild(tmp_path, quick_cache, quick_data):
+    # The suite's quick data (the same data key): the session's cache holds them, so the run collects nothing.
     res = bench_critic("run", str(SCENARIOS / "model_data_sweep.yaml"), "--profile", "quick", "--workers", "2",
-                       "--no-progress", "--cache-dir", "cache", "--out", "run", cwd=tmp_path)
+                       "--no-progress", "--cache-dir", str(quick_cache), "--out", "run", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     run = tmp_path / "run"
     manifest = json.loads((run / "manifest.json").read_text())

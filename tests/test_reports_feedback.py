@@ -70,6 +70,42 @@ def test_known_effects_end_in_their_verdicts():
     assert "## Open loop against feedback" in lines and "| replan (k 40) | STANDARD | 30 |" in lines
 
 
+def test_an_arm_that_searches_longer_is_that_arms_mode_and_replanning_is_set_against_it():
+    resolved = {"planning": {"variants": [*RESOLVED["planning"]["variants"][:3],
+                                          {"name": "STANDARD-L", "cost": {"name": "path_length"},
+                                           "planner": {"iterations": 5300}},
+                                          {"name": "PARTICLE-L", "cost": {"name": "path_length"},
+                                           "planner": {"particles": {"count": 4}, "iterations": 900}}]}}
+    grid = feedback_grid(resolved).set_index("variant")
+    assert grid.loc["STANDARD-L", "arm"] == "STANDARD"
+    assert grid.loc["STANDARD-L", "mode"] == "open loop (5300 iterations)"
+    # Another planner's longer search is not STANDARD's, and an arm in one mode only has no longer search.
+    assert grid.loc["PARTICLE-L", "arm"] == "PARTICLE-L" and grid.loc["PARTICLE-L", "mode"] == OPEN
+    assert "iterations" not in grid.loc["H-CRITIC", "mode"]
+    rng = np.random.default_rng(1)
+    base = rng.integers(0, 6, SEEDS)
+    successes = {"STANDARD": base, "H-CRITIC": base, "STANDARD-R": np.clip(base + 4, 0, 10),
+                 "STANDARD-L": np.clip(base + 1, 0, 10), "PARTICLE-L": base}
+    plans, rollouts = _tables(successes)
+    plans.loc[plans["variant"] == "STANDARD-L", "plan_time_s"] = 3.0
+    replans = pd.DataFrame([{"plan_id": f"STANDARD-R/g0/s{s}", "rollout": k, "plan_time_s": 0.1}
+                            for s in range(SEEDS) for k in range(10)])
+    t = feedback_tables(feedback_grid(resolved), plans, rollouts, replans)
+    longer = t["longer"].set_index("arm")
+    assert list(longer.index) == ["STANDARD"] and longer.loc["STANDARD", "against"] == "open loop (5300 iterations)"
+    assert longer.loc["STANDARD", "verdict"] == "better" and 25 < longer.loc["STANDARD", "diff_pts"] <= 30
+    assert "open loop (5300 iterations)" in set(t["feedback"]["mode"])  # the longer search against the open loop
+    assert set(t["critic"]["mode"]) == {OPEN}  # H-CRITIC in the open loop only: no baseline searched as long
+    success = t["success"].set_index("variant")
+    # Per execution: the whole first plan (2 s) and the rollout's replan (0.1 s); per rollout, the plan is shared.
+    assert np.isclose(success.loc["STANDARD-R", "planning_s_per_execution"], 2.1)
+    assert np.isclose(success.loc["STANDARD-R", "planning_s_per_rollout"], 0.3)
+    assert np.isclose(success.loc["STANDARD-L", "planning_s_per_execution"], 3.0)
+    lines = "\n".join(feedback_markdown(t))
+    assert "Feedback against searching longer" in lines
+    assert "| STANDARD | replan (k 40) | open loop (5300 iterations) | 30 |" in lines
+
+
 def test_the_particle_promise_counts_the_living_inside_the_goal():
     plans, rollouts = _tables({"PARTICLE": np.array([10, 0])})
     rows = []

@@ -43,8 +43,21 @@ def test_a_grown_study_adopts_the_donors_cells_and_equals_a_whole_run(tiny_plann
     whole = run(tiny_planning, tmp_path / "whole", quick_cache, SerialExecutor())
     assert_same(tables(whole.path), tables(grown.path))
     report = (grown.path / "report.md").read_text()
-    assert f"1 of its cells were taken from the run `{donor.path}`" in report
-    assert "taken from" not in "\n".join(report_header(read_manifest(whole.path), "x"))
+    digest = donor.manifest["hash"]
+    assert f"With `--reuse-cells`, 1 of its cells from the run `{donor.path}` (hash `{digest}`" in report
+    assert "--reuse-cells" not in "\n".join(report_header(read_manifest(whole.path), "x"))
+
+
+def test_the_report_traces_adopted_cells_back_through_each_donor():
+    first = {"from": "runs/a", "hash": "aa", "git": {"commit": "c1", "dirty": False},
+             "cells": {"plan_and_roll_out": 140}}
+    second = {"from": "runs/b", "hash": "bb", "git": {"commit": "c2", "dirty": True},
+              "cells": {"plan_and_roll_out": 350}, "adopted": first}
+    manifest = {"scenario": "s", "profile": "default", "command": "c", "hash": "cc", "seed": 1, "git": {},
+                "adopted": second}
+    header = "\n".join(report_header(manifest, "Planning"))
+    assert ("With `--reuse-cells`, 350 of its cells from the run `runs/b` (hash `bb`, commit `c2` (dirty)), which took "
+            "140 of them from the run `runs/a` (hash `aa`, commit `c1`); the rest were computed here.") in header
 
 
 def test_a_donor_that_differs_elsewhere_or_ran_elsewhere_is_refused(tiny_planning, tmp_path, capsys):

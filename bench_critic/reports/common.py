@@ -23,13 +23,16 @@ def report_header(manifest: dict, title: str, run_dir: Path | None = None) -> li
              f"Command: `{manifest['command']}`  ",
              f"Scenario hash `{manifest['hash']}`, seed {manifest['seed']}, commit `{git.get('commit')}`"
              f"{' (dirty)' if git.get('dirty') else ''}.", ""]
-    adopted = manifest.get("adopted")
-    if adopted and sum(adopted["cells"].values()):  # bench-critic run --reuse-cells
+    adopted, taken = manifest.get("adopted"), []
+    while adopted and sum(adopted["cells"].values()):  # bench-critic run --reuse-cells, the donor's own donor next
         theirs = adopted.get("git") or {}
-        lines[-1:-1] = [f"{sum(adopted['cells'].values())} of its cells were taken from the run `{adopted['from']}` "
-                        f"(hash `{adopted['hash']}`, commit `{theirs.get('commit')}`"
-                        f"{' (dirty)' if theirs.get('dirty') else ''}) with `--reuse-cells`; the rest were computed "
-                        "here."]
+        dirty = " (dirty)" if theirs.get("dirty") else ""
+        taken.append(f"{'' if not taken else 'which took '}{sum(adopted['cells'].values())} of "
+                     f"{'its cells' if not taken else 'them'} from the run `{adopted['from']}` (hash "
+                     f"`{adopted['hash']}`, commit `{theirs.get('commit')}`{dirty})")
+        adopted = adopted.get("adopted")
+    if taken:
+        lines[-1:-1] = [f"With `--reuse-cells`, {', '.join(taken)}; the rest were computed here."]
     instrument = read_instrument(run_dir) if run_dir is not None else None
     if instrument:
         lines += [instrument_summary(instrument), ""]

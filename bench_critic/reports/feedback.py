@@ -12,7 +12,12 @@ decision would need, the normal approximation at the pairs' spread):
   the same mode -- does it shrink, vanish or grow with feedback?
 - *the feedback's effect on each arm*: an arm's replanning rollouts against its open-loop ones, on the same plans;
 - *what feedback costs*: replans per rollout, planning seconds per rollout (the first plan's share plus the
-  rollout's replans) and per rollout that reached the goal.
+  rollout's replans), per execution (the whole first plan plus the rollout's replans: what an execution from a
+  new start costs) and per rollout that reached the goal;
+- *feedback against searching longer*: an open-loop variant that plans like an arm but for its search's
+  ``planner.iterations`` is that arm's *longer search* (mode ``open loop (N iterations)``); each replanning mode is
+  compared with it, on the same seeds -- with N set to the iterations a replanning execution spends in all (the
+  first plan's and its replans'), the two modes plan equally long per execution.
 
 A variant that plans over particles (``planner.particles``) is its own arm; its particles' promise (the share alive
 and inside the goal disc at the plan's end, the share alive) is set beside what its rollouts did.
@@ -55,17 +60,32 @@ def feedback_grid(resolved: dict) -> pd.DataFrame:
     rows = []
     for v in planning.get("variants") or []:
         spec = shorthand(v) if isinstance(v, str) else dict(v)
+        planner = dict(spec.get("planner") or {})
+        iterations = planner.pop("iterations", None)
         plan_key = json.dumps({k: spec.get(k) for k in ("cost", "critic", "planner")}, sort_keys=True)
-        rows.append({"variant": spec["name"], "key": plan_key, "mode": _mode(spec.get("execution"), default),
-                     "particles": bool((spec.get("planner") or {}).get("particles"))})
-    grid = pd.DataFrame(rows, columns=["variant", "key", "mode", "particles"])
+        base = json.dumps({"cost": spec.get("cost"), "critic": spec.get("critic"), "planner": planner}, sort_keys=True)
+        rows.append({"variant": spec["name"], "key": plan_key, "base": base, "iterations": iterations,
+                     "mode": _mode(spec.get("execution"), default), "particles": bool(planner.get("particles"))})
+    grid = pd.DataFrame(rows, columns=["variant", "key", "base", "iterations", "mode", "particles"])
+    for _, group in grid.groupby("base", sort=False):  # an arm's longer search: open loop, other iterations
+        modes = group.groupby("key", sort=False)["mode"].nunique()
+        if len(modes) < 2 or modes.max() < 2:
+            continue
+        main = modes.idxmax()
+        longer = group.index[(group["key"] != main) & (group["mode"] == OPEN)]
+        grid.loc[longer, "mode"] = [f"{OPEN} ({int(n)} iterations)" for n in grid.loc[longer, "iterations"]]
+        grid.loc[longer, "key"] = main
     if grid.empty or grid.groupby("key")["mode"].nunique().max() < 2:
-        return grid.iloc[0:0].drop(columns="key").assign(arm=pd.Series(dtype=str))
+        return grid.iloc[0:0].drop(columns=["key", "base", "iterations"]).assign(arm=pd.Series(dtype=str))
     names = {}
     for key, group in grid.groupby("key", sort=False):
         open_loop = group[group["mode"] == OPEN]
         names[key] = str((open_loop if len(open_loop) else group)["variant"].iloc[0])
-    return grid.assign(arm=grid["key"].map(names)).drop(columns="key")
+    return grid.assign(arm=grid["key"].map(names)).drop(columns=["key", "base", "iterations"])
+
+
+def _longer(mode: str) -> bool:
+    return mode.startswith(f"{OPEN} (")
 
 
 def _rates(plans: pd.DataFrame, rollouts: pd.DataFrame) -> pd.DataFrame:
@@ -102,16 +122,20 @@ def feedback_tables(grid: pd.DataFrame, plans: pd.DataFrame, rollouts: pd.DataFr
         mine = plans[plans["variant"] == r.variant]
         ran = rollouts[rollouts["variant"] == r.variant]
         mean, lo, hi, n = bootstrap_mean_ci(wide[r.variant].to_numpy() if r.variant in wide else [], seed=seed)
-        planning = float(mine["plan_time_s"].sum() + replan_s.reindex(mine["plan_id"]).fillna(0.0).sum())
+        replanned = float(replan_s.reindex(mine["plan_id"]).fillna(0.0).sum())
+        planning = float(mine["plan_time_s"].sum()) + replanned
+        per_plan = ran.groupby("plan_id").size().reindex(mine["plan_id"]).fillna(0)
+        execution = float((mine["plan_time_s"].to_numpy() * per_plan.to_numpy()).sum()) + replanned
         successes = int(ran["success"].astype(bool).sum())
         rows.append({"arm": r.arm, "mode": r.mode, "variant": r.variant, "plans": n, "success_pct": mean,
                      "ci_low_pct": lo, "ci_high_pct": hi, "rollouts": len(ran),
                      "replans_per_rollout": float(replan_n.reindex(mine["plan_id"]).fillna(0).sum() / max(len(ran), 1)),
                      "planning_s_per_rollout": planning / max(len(ran), 1),
+                     "planning_s_per_execution": execution / max(len(ran), 1),
                      "planning_s_per_success": planning / successes if successes else float("nan")})
     success = pd.DataFrame(rows)
     baseline = next((a for a in grid["arm"].unique() if a == STANDARD), grid["arm"].iloc[0] if len(grid) else None)
-    critic, feedback = [], []
+    critic, feedback, longer = [], [], []
     for mode, group in grid.groupby("mode", sort=False):
         base = group[group["arm"] == baseline]
         for r in group.itertuples(index=False):
@@ -124,7 +148,13 @@ def feedback_tables(grid: pd.DataFrame, plans: pd.DataFrame, rollouts: pd.DataFr
             if len(ref) and r.variant in wide and ref["variant"].iloc[0] in wide:
                 feedback.append({"arm": arm, "mode": r.mode, **_compare(wide, r.variant, ref["variant"].iloc[0],
                                                                         margin, seed)})
-    return {"success": success, "critic": pd.DataFrame(critic), "feedback": pd.DataFrame(feedback)}
+        for r in group[(group["mode"] != OPEN) & ~group["mode"].map(_longer)].itertuples(index=False):
+            for o in group[group["mode"].map(_longer)].itertuples(index=False):
+                if r.variant in wide and o.variant in wide:
+                    longer.append({"arm": arm, "mode": r.mode, "against": o.mode,
+                                   **_compare(wide, r.variant, o.variant, margin, seed)})
+    return {"success": success, "critic": pd.DataFrame(critic), "feedback": pd.DataFrame(feedback),
+            "longer": pd.DataFrame(longer)}
 
 
 def particle_promises(plans: pd.DataFrame, rollouts: pd.DataFrame, particles: pd.DataFrame,
@@ -163,13 +193,15 @@ def feedback_markdown(tables: dict[str, pd.DataFrame], promises: pd.DataFrame | 
              "Each arm plans alike in every mode (the same first plan per seed) and executes open loop or with "
              "feedback. Success: mean over plans of the share of their rollouts that reached the goal, with a "
              "bootstrap interval over plans; planning time: the first plan's and every replan's seconds, per rollout "
-             "and per rollout that reached the goal.", "",
+             "(the first plan shared by its rollouts), per execution (the whole first plan and the rollout's "
+             "replans: an execution from a start of its own) and per rollout that reached the goal.", "",
              "| arm | mode | plans | success % [95 % CI] | replans / rollout | planning s / rollout | "
-             "planning s / success |", "| --- | --- | --- | --- | --- | --- | --- |"]
+             "planning s / execution | planning s / success |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in s.itertuples(index=False):
         lines.append(f"| {md_cell(r.arm)} | {md_cell(r.mode)} | {r.plans} | {fmt_number(r.success_pct)} "
                      f"{fmt_interval(r.ci_low_pct, r.ci_high_pct)} | {fmt_number(r.replans_per_rollout)} | "
-                     f"{fmt_number(r.planning_s_per_rollout, 2)} | {fmt_number(r.planning_s_per_success, 2)} |")
+                     f"{fmt_number(r.planning_s_per_rollout, 2)} | {fmt_number(r.planning_s_per_execution, 2)} | "
+                     f"{fmt_number(r.planning_s_per_success, 2)} |")
     for title, table in (("Each arm against the baseline arm within each mode (arm minus baseline, points)", c),
                          ("Feedback's effect on each arm (the mode minus the arm's open loop, points)", f)):
         if not len(table):
@@ -182,6 +214,17 @@ def feedback_markdown(tables: dict[str, pd.DataFrame], promises: pd.DataFrame | 
             lines.append(f"| {md_cell(r.mode)} | {md_cell(r.arm)} | {r.n_pairs} | {fmt_number(r.diff_pts)} "
                          f"{fmt_interval(r.ci_low_pts, r.ci_high_pts)} | {fmt_number(r.p_value, 3)} | "
                          f"{fmt_number(r.tost_p, 3)} | {_verdict_cell(r)} |")
+    longer = tables.get("longer")
+    if longer is not None and len(longer):
+        lines += ["", "Feedback against searching longer: each arm's replanning minus its open loop with a longer "
+                  "search (the iterations in the mode's name), points; paired by plan seed, sign-flip p, TOST at "
+                  f"+/-{margin:g} points:", "",
+                  "| arm | mode | against | pairs | difference [95 % CI] | p | TOST p | verdict |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for r in longer.itertuples(index=False):
+            lines.append(f"| {md_cell(r.arm)} | {md_cell(r.mode)} | {md_cell(r.against)} | {r.n_pairs} | "
+                         f"{fmt_number(r.diff_pts)} {fmt_interval(r.ci_low_pts, r.ci_high_pts)} | "
+                         f"{fmt_number(r.p_value, 3)} | {fmt_number(r.tost_p, 3)} | {_verdict_cell(r)} |")
     if promises is not None and len(promises):
         lines += ["", "The particle planner's promise against its rollouts (means over its solved plans; promised: "
                   "the share of its particles alive inside the goal disc, and alive, at the plan's end):", "",

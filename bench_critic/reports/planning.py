@@ -259,7 +259,8 @@ def _executed(manifest: dict, run_dir: Path) -> str:
 
 def _feedback_lines(manifest: dict, run_dir: Path, plans, rollouts, problems: dict[int, dict]) -> list[str]:
     """The section on open loop against feedback (reports/feedback.py), where some arm runs in more than one mode;
-    its tables beside the report (feedback_success, feedback_critic, feedback_effect, particle_promises)."""
+    its tables beside the report (feedback_success, feedback_critic, feedback_effect, feedback_longer,
+    particle_promises)."""
     grid = feedback_grid(manifest.get("resolved") or {})
     if grid.empty:
         return []
@@ -273,7 +274,9 @@ def _feedback_lines(manifest: dict, run_dir: Path, plans, rollouts, problems: di
         promises = particle_promises(plans, rollouts, optional["particles"], problems)
         write_report_table(promises, run_dir / "particle_promises")
     for name, table in (("feedback_success", tables["success"]), ("feedback_critic", tables["critic"]),
-                        ("feedback_effect", tables["feedback"])):
+                        ("feedback_effect", tables["feedback"]), ("feedback_longer", tables["longer"])):
+        if name == "feedback_longer" and table.empty:
+            continue  # no arm searched longer
         write_report_table(table, run_dir / name)
     return feedback_markdown(tables, promises)
 

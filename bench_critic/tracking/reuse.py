@@ -78,8 +78,11 @@ class Donor:
 
     def record(self) -> dict:
         """What the manifest's ``adopted`` says."""
-        return {"from": str(self.path), "hash": self.manifest.get("hash"), "git": self.manifest.get("git"),
-                "cells": dict(self.taken)}
+        out = {"from": str(self.path), "hash": self.manifest.get("hash"), "git": self.manifest.get("git"),
+               "cells": dict(self.taken)}
+        if self.manifest.get("adopted"):  # the donor grew from another run in turn: where its own cells came from
+            out["adopted"] = self.manifest["adopted"]
+        return out
 
 
 def reused_cells(path: str | None, sc: Scenario) -> Donor | None:
