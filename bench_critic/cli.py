@@ -155,7 +155,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
                             f"recorded data: {data_only}")
     out = _out_dir(args.out)
     resume = _resume_target(sc, out) if args.resume else None  # another scenario's run is refused before any work
-    donor = reused_cells(args.reuse_cells, sc)  # and so is a donor it cannot take from (ScenarioError)
+    donor = reused_cells(args.reuse_cells, sc, out)  # and so is a donor it cannot take from (ScenarioError)
     progress = Progress(not args.no_progress)
     executor_kind, workers, executor = _executor(args, sc)
     run_dir = None

@@ -82,6 +82,24 @@ def test_an_arm_that_searches_longer_is_that_arms_mode_and_replanning_is_set_aga
     # Another planner's longer search is not STANDARD's, and an arm in one mode only has no longer search.
     assert grid.loc["PARTICLE-L", "arm"] == "PARTICLE-L" and grid.loc["PARTICLE-L", "mode"] == OPEN
     assert "iterations" not in grid.loc["H-CRITIC", "mode"]
+    # The arm's budget from the scenario's planner where the variant gives none; a shorter search is no longer one.
+    own = {"planning": {"planner": {"iterations": 4000}, "variants": [
+        {"name": "A", "cost": {"name": "path_length"}, "planner": {"iterations": 3000}},
+        {"name": "A-R", "cost": {"name": "path_length"}, "planner": {"iterations": 3000},
+         "execution": {"name": "replan", "k": 40}},
+        "STANDARD", {"name": "S", "cost": {"name": "path_length"}, "planner": {"iterations": 2000}}]}}
+    grid = feedback_grid(own).set_index("variant")
+    assert grid.loc["STANDARD", "arm"] == "A" and grid.loc["STANDARD", "mode"] == "open loop (4000 iterations)"
+    assert grid.loc["S", "arm"] == "S" and grid.loc["S", "mode"] == OPEN
+    # Two arms in several modes alike but for their iterations: whose longer search is whose is left unsaid.
+    two = {"planning": {"variants": [
+        "STANDARD", {"name": "STANDARD-R", "cost": {"name": "path_length"}, "execution": {"name": "replan", "k": 40}},
+        {"name": "L", "cost": {"name": "path_length"}, "planner": {"iterations": 5000}},
+        {"name": "L-R", "cost": {"name": "path_length"}, "planner": {"iterations": 5000},
+         "execution": {"name": "replan", "k": 40}}]}}
+    grid = feedback_grid(two).set_index("variant")
+    assert grid.loc["L-R", "arm"] == "L" and grid.loc["L", "mode"] == OPEN
+    assert grid.loc["STANDARD-R", "arm"] == "STANDARD"
     rng = np.random.default_rng(1)
     base = rng.integers(0, 6, SEEDS)
     successes = {"STANDARD": base, "H-CRITIC": base, "STANDARD-R": np.clip(base + 4, 0, 10),

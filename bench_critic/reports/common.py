@@ -23,20 +23,24 @@ def report_header(manifest: dict, title: str, run_dir: Path | None = None) -> li
              f"Command: `{manifest['command']}`  ",
              f"Scenario hash `{manifest['hash']}`, seed {manifest['seed']}, commit `{git.get('commit')}`"
              f"{' (dirty)' if git.get('dirty') else ''}.", ""]
-    adopted, taken = manifest.get("adopted"), []
-    while adopted and sum(adopted["cells"].values()):  # bench-critic run --reuse-cells, the donor's own donor next
-        theirs = adopted.get("git") or {}
-        dirty = " (dirty)" if theirs.get("dirty") else ""
-        taken.append(f"{'' if not taken else 'which took '}{sum(adopted['cells'].values())} of "
-                     f"{'its cells' if not taken else 'them'} from the run `{adopted['from']}` (hash "
-                     f"`{adopted['hash']}`, commit `{theirs.get('commit')}`{dirty})")
-        adopted = adopted.get("adopted")
-    if taken:
-        lines[-1:-1] = [f"With `--reuse-cells`, {', '.join(taken)}; the rest were computed here."]
+    adopted = manifest.get("adopted")
+    if adopted and sum(adopted["cells"].values()):  # bench-critic run --reuse-cells
+        total = sum(c.get("total", 0) for c in (manifest.get("cells") or {}).values())
+        said = [f"{sum(adopted['cells'].values())} of its {total} cells were taken with `--reuse-cells` from "
+                f"{_run(adopted)}"]
+        while (adopted := adopted.get("adopted")) and sum(adopted["cells"].values()):
+            said.append(f"that run had itself taken {sum(adopted['cells'].values())} of its cells from {_run(adopted)}")
+        lines[-1:-1] = ["; ".join(said) + ". The rest were computed here."]
     instrument = read_instrument(run_dir) if run_dir is not None else None
     if instrument:
         lines += [instrument_summary(instrument), ""]
     return lines
+
+
+def _run(adopted: dict) -> str:
+    theirs = adopted.get("git") or {}
+    dirty = " (dirty)" if theirs.get("dirty") else ""
+    return f"the run `{adopted['from']}` (hash `{adopted['hash']}`, commit `{theirs.get('commit')}`{dirty})"
 
 
 def write_report(run_dir: Path, lines: list[str]) -> str:

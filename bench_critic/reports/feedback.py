@@ -14,8 +14,8 @@ decision would need, the normal approximation at the pairs' spread):
 - *what feedback costs*: replans per rollout, planning seconds per rollout (the first plan's share plus the
   rollout's replans), per execution (the whole first plan plus the rollout's replans: what an execution from a
   new start costs) and per rollout that reached the goal;
-- *feedback against searching longer*: an open-loop variant that plans like an arm but for its search's
-  ``planner.iterations`` is that arm's *longer search* (mode ``open loop (N iterations)``); each replanning mode is
+- *feedback against searching longer*: an open-loop-only variant that plans like an arm (in several modes) but for
+  more ``planner.iterations`` is that arm's *longer search* (mode ``open loop (N iterations)``); each replanning mode is
   compared with it, on the same seeds -- with N set to the iterations a replanning execution spends in all (the
   first plan's and its replans'), the two modes plan equally long per execution.
 
@@ -61,18 +61,22 @@ def feedback_grid(resolved: dict) -> pd.DataFrame:
     for v in planning.get("variants") or []:
         spec = shorthand(v) if isinstance(v, str) else dict(v)
         planner = dict(spec.get("planner") or {})
-        iterations = planner.pop("iterations", None)
+        iterations = planner.pop("iterations", (planning.get("planner") or {}).get("iterations"))
         plan_key = json.dumps({k: spec.get(k) for k in ("cost", "critic", "planner")}, sort_keys=True)
         base = json.dumps({"cost": spec.get("cost"), "critic": spec.get("critic"), "planner": planner}, sort_keys=True)
         rows.append({"variant": spec["name"], "key": plan_key, "base": base, "iterations": iterations,
                      "mode": _mode(spec.get("execution"), default), "particles": bool(planner.get("particles"))})
     grid = pd.DataFrame(rows, columns=["variant", "key", "base", "iterations", "mode", "particles"])
-    for _, group in grid.groupby("base", sort=False):  # an arm's longer search: open loop, other iterations
-        modes = group.groupby("key", sort=False)["mode"].nunique()
-        if len(modes) < 2 or modes.max() < 2:
+    for _, group in grid.groupby("base", sort=False):  # an arm's longer search: open loop only, more iterations
+        modes = group.groupby("key", sort=False)["mode"].agg(set)
+        arms = [k for k, m in modes.items() if len(m) > 1 and OPEN in m]
+        if len(arms) != 1:  # no arm in several modes, or several: whose longer search it is would be a guess
             continue
-        main = modes.idxmax()
-        longer = group.index[(group["key"] != main) & (group["mode"] == OPEN)]
+        main = arms[0]
+        budget = group.loc[group["key"] == main, "iterations"].iloc[0]
+        budget = 0 if pd.isna(budget) else budget  # the planner's own default (a scenario's resolved form has it)
+        only_open = [k for k, m in modes.items() if m == {OPEN}]
+        longer = group.index[group["key"].isin(only_open) & (group["iterations"].fillna(-1) > budget)]
         grid.loc[longer, "mode"] = [f"{OPEN} ({int(n)} iterations)" for n in grid.loc[longer, "iterations"]]
         grid.loc[longer, "key"] = main
     if grid.empty or grid.groupby("key")["mode"].nunique().max() < 2:
@@ -124,14 +128,16 @@ def feedback_tables(grid: pd.DataFrame, plans: pd.DataFrame, rollouts: pd.DataFr
         mean, lo, hi, n = bootstrap_mean_ci(wide[r.variant].to_numpy() if r.variant in wide else [], seed=seed)
         replanned = float(replan_s.reindex(mine["plan_id"]).fillna(0.0).sum())
         planning = float(mine["plan_time_s"].sum()) + replanned
-        per_plan = ran.groupby("plan_id").size().reindex(mine["plan_id"]).fillna(0)
-        execution = float((mine["plan_time_s"].to_numpy() * per_plan.to_numpy()).sum()) + replanned
+        # An unsolved plan has no rollouts but stands for as many failed executions as a solved one has rollouts.
+        per_plan = ran.groupby("plan_id").size().reindex(mine["plan_id"]).fillna(0).to_numpy()
+        slots = np.where(per_plan > 0, per_plan, per_plan.max() if len(per_plan) and per_plan.max() > 0 else 1)
+        execution = (float((mine["plan_time_s"].to_numpy() * slots).sum()) + replanned) / max(float(slots.sum()), 1.0)
         successes = int(ran["success"].astype(bool).sum())
         rows.append({"arm": r.arm, "mode": r.mode, "variant": r.variant, "plans": n, "success_pct": mean,
                      "ci_low_pct": lo, "ci_high_pct": hi, "rollouts": len(ran),
                      "replans_per_rollout": float(replan_n.reindex(mine["plan_id"]).fillna(0).sum() / max(len(ran), 1)),
                      "planning_s_per_rollout": planning / max(len(ran), 1),
-                     "planning_s_per_execution": execution / max(len(ran), 1),
+                     "planning_s_per_execution": execution,
                      "planning_s_per_success": planning / successes if successes else float("nan")})
     success = pd.DataFrame(rows)
     baseline = next((a for a in grid["arm"].unique() if a == STANDARD), grid["arm"].iloc[0] if len(grid) else None)

@@ -3,10 +3,14 @@
 ``bench-critic run SCENARIO --reuse-cells DONOR`` (a run directory holding ``cells/``): a study grown from 20 to 50
 plan seeds, or given one more arm, computes only its new cells. A donor's cell is taken when
 
-- the two resolved scenarios are identical but for ``planning.seeds``, ``planning.variants`` and ``description``;
+- the two resolved scenarios are identical but for ``planning.seeds``, ``planning.variants``, ``description`` and
+  the executor (``execution``: no part of a result);
 - the cell's variant is in both runs with the identical specification (a cell's key is its plan id,
   ``<variant>/g<goal>/s<seed>``, and a plan seed's draws do not depend on how many seeds the run has);
-- both runs plan with the same artifacts (the manifest's ``cache_keys``) from the same start state;
+- the other variants make no difference to the cell: every plan is scored by the yardstick critic (H-CRITIC) where
+  some variant plans with it, so both runs have one or neither;
+- both runs plan with the same artifacts (the manifest's ``cache_keys``) from the same start state (checked when
+  the run has prepared them, before any cell is taken);
 - the donor ran on the same CPU model with the same package versions: trained weights and the search's floating
   point differ between CPUs, so cells from another machine would not be the cells this run computes.
 
@@ -24,7 +28,7 @@ from bench_critic.scenario import Scenario
 from bench_critic.tracking.provenance import host_info, package_versions
 
 # Fields a donor may differ in; everything else of the resolved scenario must be identical.
-FREE = ("description",)
+FREE = ("description", "execution")  # the executor and its workers are no part of a result (nor of the hash)
 FREE_PLANNING = ("seeds", "variants")
 
 
@@ -35,8 +39,11 @@ class Donor:
         from bench_critic.tracking.rundir import read_manifest
 
         self.path = Path(path)
-        self.manifest = read_manifest(self.path)
         where = f"--reuse-cells {self.path}"
+        try:
+            self.manifest = read_manifest(self.path)
+        except ValueError as err:
+            raise ValueError(f"{where}: {err}") from None
         if self.manifest.get("kind") != "planning" or sc.kind != "planning":
             raise ValueError(f"{where}: cells are reused between planning runs only (this run's kind is "
                              f"{sc.kind!r}, the donor's {self.manifest.get('kind')!r})")
@@ -47,17 +54,16 @@ class Donor:
             if mine[field] != theirs[field]:
                 raise ValueError(f"{where}: its manifest's {field} is {theirs[field]!r}, this machine's "
                                  f"{mine[field]!r}: cells computed elsewhere are not the cells this run computes")
-        self.cells: dict[str, dict[str, str]] = {}  # store name -> key -> the stored cell's text
+        self.cells: dict[str, dict[str, Path]] = {}  # store name -> key -> the stored cell's file
         for store in sorted((self.path / "cells").glob("*")):
             found = {}
             for file in sorted(store.glob("*.json")):
-                text = file.read_text()
                 try:
-                    key = json.loads(text).get("key")
+                    key = json.loads(file.read_text()).get("key")
                 except ValueError:
                     continue  # what a killed writer left: not a cell
-                if isinstance(key, str) and key.rsplit("/", 2)[0] in self.variants:
-                    found[key] = text
+                if isinstance(key, str) and key.rsplit("/", 2)[0] in self.variants:  # names hold no "/"
+                    found[key] = file
             self.cells[store.name] = found
         if not any(self.cells.values()):
             raise ValueError(f"{where}: holds no cells of the variants both runs share ({sorted(self.variants)})")
@@ -66,29 +72,38 @@ class Donor:
     def take(self, store: str, key: str, manifest: dict) -> str | None:
         """The donor's stored cell ``key`` of ``store`` (its JSON text), or None; ``manifest`` is this run's, whose
         ``cache_keys`` and ``start_state`` must be the donor's."""
-        text = self.cells.get(store, {}).get(key)
-        if text is None:
+        file = self.cells.get(store, {}).get(key)
+        if file is None:
             return None
         for field in ("cache_keys", "start_state"):
             if manifest.get(field) != self.manifest.get(field):
-                raise ValueError(f"--reuse-cells {self.path}: the donor's {field} is {self.manifest.get(field)!r}, "
-                                 f"this run's {manifest.get(field)!r}: its cells were planned with other artifacts")
+                at = _first_difference(self.manifest.get(field), manifest.get(field), field)
+                raise ValueError(f"--reuse-cells {self.path}: the donor planned with other artifacts: {at}")
         self.taken[store] = self.taken.get(store, 0) + 1
-        return text
+        return file.read_text()
 
-    def record(self) -> dict:
-        """What the manifest's ``adopted`` says."""
+    def record(self, previous: dict | None = None) -> dict:
+        """What the manifest's ``adopted`` says; ``previous``, the run's record before a resume (its adopted cells
+        are stored already, so not taken again), is counted in where it names this donor."""
+        cells = dict(self.taken)
+        if previous and previous.get("hash") == self.manifest.get("hash"):
+            for store, n in previous.get("cells", {}).items():
+                cells[store] = cells.get(store, 0) + n
         out = {"from": str(self.path), "hash": self.manifest.get("hash"), "git": self.manifest.get("git"),
-               "cells": dict(self.taken)}
+               "cells": cells}
         if self.manifest.get("adopted"):  # the donor grew from another run in turn: where its own cells came from
             out["adopted"] = self.manifest["adopted"]
         return out
 
 
-def reused_cells(path: str | None, sc: Scenario) -> Donor | None:
-    """``--reuse-cells``: the run whose cells a run of ``sc`` adopts, if any; a ScenarioError saying why it cannot."""
+def reused_cells(path: str | None, sc: Scenario, out: Path | None = None) -> Donor | None:
+    """``--reuse-cells``: the run whose cells a run of ``sc`` (into ``out``) adopts, if any; a ScenarioError saying
+    why it cannot."""
     from bench_critic.scenario import ScenarioError
 
+    if path is not None and out is not None and Path(path).resolve() == Path(out).resolve():
+        raise ScenarioError(f"--reuse-cells {path}: the run's own directory (--out); give another run's, or --resume "
+                            "to continue this one")
     try:
         return None if path is None else Donor(path, sc)
     except ValueError as err:
@@ -115,7 +130,23 @@ def _shared_variants(where: str, donor: dict, mine: dict) -> set[str]:
     shared = {named(v) for v in mine["planning"]["variants"] if theirs.get(named(v)) == v}
     if not shared:
         raise ValueError(f"{where}: no variant is in both runs with the same specification")
+    for what, depends in DEPENDS_ON_ALL_VARIANTS.items():  # what a cell holds because of the other variants
+        if depends(donor["planning"]["variants"]) != depends(mine["planning"]["variants"]):
+            raise ValueError(f"{where}: the donor's variants differ from this run's in {what}, which every cell "
+                             "depends on")
     return shared
+
+
+def _yardstick(variants: list) -> bool:
+    """Whether some variant plans with the yardstick critic, which then scores every plan (``run_cell``)."""
+    from bench_critic.plan_names import shorthand
+    from bench_critic.planning.config import YARDSTICK
+
+    return any((shorthand(v) if isinstance(v, str) else v).get("critic") == YARDSTICK for v in variants)
+
+
+DEPENDS_ON_ALL_VARIANTS = {"whether some variant plans with H-CRITIC (the yardstick that scores every plan)":
+                           _yardstick}
 
 
 def _first_difference(a, b, at: str = "") -> str:

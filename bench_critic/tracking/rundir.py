@@ -97,7 +97,7 @@ class RunDir:
                 if text is not None:
                     atomic_write_text(f, text)
                     stored[i] = _read_cell(f, k)
-            self.manifest["adopted"] = self.donor.record()
+            self.manifest["adopted"] = self.donor.record(self.manifest.get("adopted"))
         results: list = [None if s is None else s["result"] for s in stored]
         used = [_cost(s) for s in stored if s is not None]  # what the reused cells cost when they ran
         todo = [i for i, s in enumerate(stored) if s is None]
