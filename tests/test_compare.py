@@ -70,3 +70,8 @@ def test_the_leaderboard_says_what_each_run_cost(tmp_path):
     text = "\n".join(costs_markdown(run_costs([run, old])))
     assert "| AMD EPYC, 2 cores | 10.0 | 3.0 | 812 | 1,500 |" in text
     assert "| model_data_sweep | vm | 0.1 | -- | not recorded | not recorded | 0.0 (0) |" in text
+    manifest = json.loads((run / "manifest.json").read_text())  # a run grown from another: its cells counted
+    manifest.update(cells={"plan": {"total": 2, "reused": 1}}, adopted={"cells": {"plan": 1}})
+    (run / "manifest.json").write_text(json.dumps(manifest))
+    assert "| AMD EPYC, 2 cores | 10.0 (1 of its 2 cells adopted) | 3.0 | 812 |" in "\n".join(
+        costs_markdown(run_costs([run])))

@@ -17,8 +17,8 @@ import pandas as pd
 from bench_critic.reports.common import fmt_number, md_cell
 
 DATA_SUFFIXES = (".parquet", ".rrd")
-COLUMNS = ["run", "kind", "machine", "wall_s", "stages", "cell_worker_s", "worker_peak_rss_mb", "driver_peak_rss_mb",
-           "bytes", "files"]
+COLUMNS = ["run", "kind", "machine", "wall_s", "stages", "cells", "adopted_cells", "cell_worker_s",
+           "worker_peak_rss_mb", "driver_peak_rss_mb", "bytes", "files"]
 
 
 def run_cost(run_dir: str | Path) -> dict | None:
@@ -41,8 +41,11 @@ def run_cost(run_dir: str | Path) -> dict | None:
              if isinstance(r, dict) and r.get("worker_peak_rss_mb") is not None]
     driver = (m.get("driver") or {}).get("peak_rss_mb")
     files = [p for p in run_dir.rglob("*") if p.is_file() and p.suffix in DATA_SUFFIXES]
+    adopted = m.get("adopted") or {}  # cells taken from earlier runs (run --reuse-cells): their wall time is theirs
     return {"run": str(run_dir), "kind": str(m.get("kind", "?")), "machine": machine, "wall_s": sum(stages.values()),
-            "stages": len(stages), "cell_worker_s": worker_s, "worker_peak_rss_mb": max(peaks) if peaks else np.nan,
+            "stages": len(stages), "cells": sum(int(c.get("total", 0)) for c in (m.get("cells") or {}).values()),
+            "adopted_cells": sum(int(n) for n in (adopted.get("cells") or {}).values()), "cell_worker_s": worker_s,
+            "worker_peak_rss_mb": max(peaks) if peaks else np.nan,
             "driver_peak_rss_mb": float(driver) if driver is not None else np.nan,
             "bytes": sum(p.stat().st_size for p in files), "files": len(files)}
 
@@ -67,11 +70,14 @@ def costs_markdown(costs: pd.DataFrame) -> list[str]:
              "On the machine that made it, as it ran (with the data, models and critics it found in the cache): the "
              "wall time of its stages, the worker-seconds of its planning cells, the peak resident memory of a "
              "worker and of the driver where the manifest records them (runs from before it did say so), and the "
-             "bytes of its tables and recording committed here.", "",
+             "bytes of its tables and recording committed here. A run grown from an earlier one (`run "
+             "--reuse-cells`) took some cells from it: its wall time is its own, its cells' worker time all of "
+             "theirs.", "",
              "| run | kind | machine | wall (min) | cells, worker (min) | worker peak (MB) | driver peak (MB) | "
              "tables and recording (MB, files) |", "|---|---|---|---|---|---|---|---|"]
     for r in costs.itertuples(index=False):
-        lines.append(f"| {md_cell(r.run)} | {r.kind} | {md_cell(r.machine)} | {_minutes(r.wall_s)} | "
+        grown = f" ({r.adopted_cells} of its {r.cells} cells adopted)" if r.adopted_cells else ""
+        lines.append(f"| {md_cell(r.run)} | {r.kind} | {md_cell(r.machine)} | {_minutes(r.wall_s)}{grown} | "
                      f"{_minutes(r.cell_worker_s)} | {_mb(r.worker_peak_rss_mb)} | {_mb(r.driver_peak_rss_mb)} | "
                      f"{r.bytes / 1e6:.1f} ({r.files}) |")
     return [*lines, ""]
