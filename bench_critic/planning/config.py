@@ -235,10 +235,7 @@ class PlanningConfig(Strict):
         try:
             return EXECUTIONS.validate_config({**base, **v.execution}, default=DEFAULT_EXECUTION)
         except (ValidationError, ValueError) as err:
-            errors = err.errors(include_url=False) if isinstance(err, ValidationError) else [
-                {"loc": (), "msg": str(err)}]
-            what = "; ".join(f"execution.{'.'.join(map(str, e['loc'])) or '(settings)'}: {e['msg']}" for e in errors)
-            raise ValueError(f"variant {v.name!r}: {what}") from None
+            raise _override_error(v, "execution", err) from None
 
     def _variant_planner(self, v: VariantSpec) -> PlannerConfig:
         if not v.planner:
@@ -249,7 +246,12 @@ class PlanningConfig(Strict):
         try:
             return PLANNERS.validate_config({**self.planner.model_dump(), **v.planner}, default=DEFAULT_PLANNER)
         except ValidationError as err:
-            what = "; ".join(f"planner.{'.'.join(map(str, e['loc'])) or '(settings)'}: {e['msg']}"
-                             for e in err.errors(include_url=False))
-            raise ValueError(f"variant {v.name!r}: {what}") from None
+            raise _override_error(v, "planner", err) from None
+
+
+def _override_error(v: VariantSpec, section: str, err: Exception) -> ValueError:
+    """A variant's ``section`` override that its registry refused: each problem with its field, under the variant."""
+    errors = err.errors(include_url=False) if isinstance(err, ValidationError) else [{"loc": (), "msg": str(err)}]
+    what = "; ".join(f"{section}.{'.'.join(map(str, e['loc'])) or '(settings)'}: {e['msg']}" for e in errors)
+    return ValueError(f"variant {v.name!r}: {what}")
 
