@@ -20,13 +20,12 @@ planning:
        execution: {name: replan, k: 40, iterations: 300}}
     - {name: PARTICLE, cost: {name: path_length}, planner: {particles: {count: 100}}}
     # Feedback against searching longer: open loop with the iterations a replanning execution spends in all (its
-    # first plan's 4,000 and its replans', 1,326 for STANDARD-R40 and 1,598 for H-CRITIC-R40 in the 20-seed run),
-    # so that both modes plan equally long per execution; paired by seed with the 4,000-iteration arms.
+    # first plan's 4,000 and its replans', 1,326 for STANDARD-R40 in the 20-seed run), so that both modes plan
+    # equally long per execution; paired by seed with the 4,000-iteration arms.
     - {name: STANDARD-EQ40, cost: {name: path_length}, planner: {iterations: 5300}}
-    - {name: H-CRITIC-EQ40, cost: {name: moving_average}, critic: H-CRITIC, planner: {iterations: 5600}}
-  # Fifty plan seeds (the pairs the study asks for): ~18,000 worker-seconds, 2.5 h on 2 cores (a replanning cell
+  # Fifty plan seeds (the pairs the study asks for): ~16,500 worker-seconds, 2.3 h on 2 cores (a replanning cell
   # costs ~3x an open-loop one). The committed run grew with `run --reuse-cells` (docs/guide.md, "Growing a
-  # study"): from a 20-seed run of the first seven arms to 50 seeds, then from that run with the two longer searches.
+  # study"): from a 20-seed run of the first seven arms to 50 seeds, then from that run with the longer search.
   seeds: 50
   rollouts: 10
 profiles:
