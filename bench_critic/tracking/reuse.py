@@ -121,8 +121,9 @@ def _shared_variants(where: str, donor: dict, mine: dict) -> set[str]:
     a, b = rest(donor), rest(mine)
     if a != b:
         field = _first_difference(a, b)
-        raise ValueError(f"{where}: the donor's scenario differs in {field} (only planning.seeds, planning.variants "
-                         "and description may differ)")
+        free = ", ".join([*(f"planning.{k}" for k in FREE_PLANNING), *FREE])
+        raise ValueError(f"{where}: the donor's scenario differs in {field} (only {free} may differ)")
+
     def named(v) -> str:  # a built-in variant is resolved as its name, a scenario's own as its specification
         return v if isinstance(v, str) else v["name"]
 

@@ -94,9 +94,9 @@ class RunDir:
         if self.donor is not None:  # what another run of the study computed: copied in, as if computed here
             for i, (f, k) in enumerate(zip(files, keys, strict=True)):
                 text = self.donor.take(name, k, self.manifest) if stored[i] is None else None
-                if text is not None:
+                if text is not None:  # a stored cell of key k (the donor's index), as _read_cell would read it
                     atomic_write_text(f, text)
-                    stored[i] = _read_cell(f, k)
+                    stored[i] = json.loads(text)
             self.manifest["adopted"] = self.donor.record(self.manifest.get("adopted"))
         results: list = [None if s is None else s["result"] for s in stored]
         used = [_cost(s) for s in stored if s is not None]  # what the reused cells cost when they ran
